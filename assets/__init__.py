@@ -1,0 +1,12 @@
+"""Shipped data: the MJCF violinist and trained checkpoints, found from the installed package."""
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+MJCF_DIR = ROOT / "violinist"
+CHECKPOINT_DIR = ROOT / "checkpoints"
+
+
+def path(*parts: str) -> Path:
+    """Absolute path of a shipped file, e.g. ``path("violinist", "scene.xml")``."""
+    return ROOT.joinpath(*parts)

@@ -1,0 +1,207 @@
+"""Audio decoding and the 28-D A2B features at exactly 30 fps (Kao & Su recipe).
+
+Mono, 44.1 kHz, ``n_fft=4096``, ``hop=1470`` (44100 / 1470 = 30 frames/s), 13 MFCCs + log RMS
+energy = 14 values, plus their deltas = 28. Feature frame ``t`` describes the audio around
+``t / 30`` s and is aligned with skeleton frame ``t``.
+
+Frame count: ``num_frames(n_samples) = n_samples // HOP`` — one frame per whole 1/30 s of audio
+(3 minutes -> 5,400 frames). Audio shorter than one hop is an error.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import AudioError
+
+SAMPLE_RATE = 44_100
+"""Hz: every signal is resampled to this rate."""
+HOP = 1_470
+"""Samples between feature frames: SAMPLE_RATE / HOP = 30 fps."""
+N_FFT = 4_096
+N_MFCC = 13
+N_MELS = 128
+FEATURE_DIM = 2 * (N_MFCC + 1)
+"""28: 13 MFCC + log RMS, and their deltas."""
+FPS = SAMPLE_RATE / HOP
+SILENCE_PEAK = 1e-4
+"""A signal whose absolute peak stays below this is 'all silence'."""
+_CHUNK_FRAMES = 3_600
+"""Frames per feature chunk (2 minutes): bounds memory on long recordings."""
+_DECODE_BLOCK = 1 << 18
+"""Samples per decoded block when streaming from soundfile."""
+
+_LOG_FLOOR = 1e-8
+
+
+def num_frames(n_samples: int) -> int:
+    """Feature (and skeleton) frames for ``n_samples`` of 44.1 kHz audio: ``n_samples // HOP``."""
+    return int(n_samples) // HOP
+
+
+def load_audio(path: str | os.PathLike, *, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
+    """Decode any file soundfile or librosa reads -> mono float32 at ``sample_rate`` Hz, (n,).
+
+    Decoding streams block by block (mono mix and resampling per block), so memory stays
+    proportional to the output. Raises AudioError for a missing, unreadable or empty file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise AudioError(f"no such audio file: {path}")
+    if path.is_dir():
+        raise AudioError(f"{path} is a folder, not an audio file")
+    if path.stat().st_size == 0:
+        raise AudioError(f"{path} is empty")
+    try:
+        audio = _decode_soundfile(path, sample_rate)
+    except AudioError:
+        raise
+    except Exception:
+        audio = _decode_librosa(path, sample_rate)
+    if audio.size == 0:
+        raise AudioError(f"{path} holds no audio samples")
+    if not np.all(np.isfinite(audio)):
+        raise AudioError(f"{path} decodes to NaN or inf samples")
+    return audio
+
+
+def _decode_soundfile(path: Path, sample_rate: int) -> np.ndarray:
+    import soundfile as sf
+    import soxr
+
+    with sf.SoundFile(path) as fh:
+        native = fh.samplerate
+        stream = None if native == sample_rate else soxr.ResampleStream(
+            native, sample_rate, 1, dtype="float32", quality="HQ")
+        pieces: list[np.ndarray] = []
+        while True:
+            block = fh.read(_DECODE_BLOCK, dtype="float32", always_2d=True)
+            last = len(block) < _DECODE_BLOCK
+            mono = block.mean(axis=1, dtype=np.float32) if len(block) else np.zeros(0, np.float32)
+            if stream is not None:
+                mono = stream.resample_chunk(mono, last=last)
+            pieces.append(np.ascontiguousarray(mono, dtype=np.float32))
+            if last:
+                break
+    return np.concatenate(pieces) if pieces else np.zeros(0, np.float32)
+
+
+def _decode_librosa(path: Path, sample_rate: int) -> np.ndarray:
+    import warnings
+
+    import librosa
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            audio, _ = librosa.load(path, sr=sample_rate, mono=True)
+    except Exception as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise AudioError(f"{path} is not a readable audio file ({reason})") from None
+    return audio.astype(np.float32, copy=False)
+
+
+def check_signal(audio: np.ndarray) -> np.ndarray:
+    """Validate a mono 44.1 kHz signal for feature extraction; return it as float32."""
+    audio = np.asarray(audio, dtype=np.float32)
+    if audio.ndim != 1:
+        raise AudioError(f"audio must be mono (n,), got shape {audio.shape}")
+    if audio.size < HOP:
+        raise AudioError(
+            f"audio is {audio.size / SAMPLE_RATE * 1000:.1f} ms long, shorter than one frame "
+            f"({HOP / SAMPLE_RATE * 1000:.1f} ms)")
+    if not np.all(np.isfinite(audio)):
+        raise AudioError("audio contains NaN or inf samples")
+    if float(np.max(np.abs(audio))) < SILENCE_PEAK:
+        raise AudioError("audio is all silence: nothing to play")
+    return audio
+
+
+def _base_features(audio: np.ndarray, n_out: int) -> np.ndarray:
+    """13 MFCC + log RMS for ``n_out`` frames, chunk by chunk: -> (n_out, 14) float32.
+
+    Each chunk is cut with N_FFT/2 samples of context either side (zeros past the signal's
+    ends, as librosa's ``center=True`` pads), so chunking changes no value.
+    """
+    import librosa
+
+    half = N_FFT // 2
+    mel_basis = librosa.filters.mel(sr=SAMPLE_RATE, n_fft=N_FFT, n_mels=N_MELS)
+    window = np.hanning(N_FFT + 1)[:-1].astype(np.float32)  # periodic Hann, librosa's default
+    out = np.empty((n_out, N_MFCC + 1), dtype=np.float32)
+    for start in range(0, n_out, _CHUNK_FRAMES):
+        stop = min(start + _CHUNK_FRAMES, n_out)
+        lo, hi = start * HOP - half, (stop - 1) * HOP + half
+        seg = audio[max(lo, 0):min(hi, audio.size)]
+        seg = np.pad(seg, (max(0, -lo), max(0, hi - audio.size)))
+        frames = np.lib.stride_tricks.sliding_window_view(seg, N_FFT)[::HOP][: stop - start]
+        spec = np.abs(np.fft.rfft(frames * window, axis=1)).astype(np.float32) ** 2  # (t, bins)
+        mel = spec @ mel_basis.T
+        mfcc = librosa.feature.mfcc(S=librosa.power_to_db(mel.T), n_mfcc=N_MFCC).T
+        # RMS from the spectrum, as librosa.feature.rms(S=...) computes it.
+        spec[:, 0] *= 0.5
+        spec[:, -1] *= 0.5
+        rms = np.sqrt(2.0 * spec.sum(axis=1) / N_FFT**2)
+        out[start:stop, :N_MFCC] = mfcc
+        out[start:stop, N_MFCC] = np.log(rms + _LOG_FLOOR)
+    return out
+
+
+def compute_features(audio: np.ndarray) -> np.ndarray:
+    """Mono 44.1 kHz signal (n,) -> features (n // HOP, 28) float32, all finite.
+
+    Columns 0-12 MFCC, 13 log RMS, 14-27 their deltas (librosa.feature.delta, width 9).
+    """
+    import librosa
+
+    audio = check_signal(audio)
+    n_out = num_frames(audio.size)
+    base = _base_features(audio, n_out)
+    width = 9 if n_out >= 9 else (n_out if n_out % 2 == 1 else n_out - 1)
+    if width >= 3:
+        delta = librosa.feature.delta(base.T, width=width, mode="interp").T
+    else:
+        delta = np.zeros_like(base)
+    feats = np.concatenate([base, delta.astype(np.float32)], axis=1)
+    if not np.all(np.isfinite(feats)):  # pragma: no cover - guarded by check_signal
+        raise AudioError("features are not finite")
+    return feats
+
+
+def features_from_file(path: str | os.PathLike) -> np.ndarray:
+    """Decode ``path`` and return its (T, 28) features."""
+    return compute_features(load_audio(path))
+
+
+@dataclass(frozen=True)
+class FeatureStats:
+    """Z-score statistics of the 28 features, stored in checkpoints: ``mean``, ``std`` (28,)."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def fit(cls, features: np.ndarray | list[np.ndarray], eps: float = 1e-5) -> "FeatureStats":
+        """Fit on one (T, 28) array or a list of them (concatenated)."""
+        if isinstance(features, (list, tuple)):
+            features = np.concatenate(features, axis=0)
+        features = np.asarray(features, dtype=np.float64)
+        if features.ndim != 2 or features.shape[1] != FEATURE_DIM or len(features) == 0:
+            raise AudioError(f"features must be (T, {FEATURE_DIM}), got {features.shape}")
+        return cls(mean=features.mean(0).astype(np.float32),
+                   std=np.maximum(features.std(0), eps).astype(np.float32))
+
+    def apply(self, features: np.ndarray) -> np.ndarray:
+        """(T, 28) -> z-scored (T, 28) float32."""
+        return ((np.asarray(features, dtype=np.float32) - self.mean) / self.std).astype(np.float32)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "FeatureStats":
+        return cls(mean=np.asarray(data["mean"], np.float32), std=np.asarray(data["std"], np.float32))

@@ -1,0 +1,5 @@
+import sys
+
+from violinist.cli import main
+
+sys.exit(main())
