@@ -1,27 +1,49 @@
 """The ``violinist`` console script: argument parsing and dispatch, nothing else.
 
-Each subcommand's work lives in its own module; they are imported only when run so that
-``violinist --help`` stays fast. A ViolinistError becomes one line on stderr and exit code 1;
-Ctrl-C exits 130.
+Each subcommand lives in ``violinist/commands/<name>.py``. A ViolinistError becomes one line on
+stderr and exit code 1; Ctrl-C exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 from models.errors import ViolinistError
+
+COMMANDS: tuple[tuple[str, str], ...] = (
+    ("demo", "demo"),
+    ("animate", "animate"),
+    ("synth", "synth"),
+    ("evaluate", "evaluate"),
+    ("bench", "bench"),
+)
+"""(subcommand, module in violinist.commands)."""
+TRAIN_COMMANDS: tuple[tuple[str, str], ...] = (("a2b", "train_a2b"), ("ddpg", "train_ddpg"))
 
 
 class NotBuiltError(ViolinistError):
     """A subcommand whose implementation has not landed yet."""
 
 
-def _not_built(name: str) -> Callable[[argparse.Namespace], int]:
-    def run(_: argparse.Namespace) -> int:
-        raise NotBuiltError(f"'violinist {name}' is not built yet")
-    return run
+def _add(sub: argparse._SubParsersAction, name: str, module_name: str, label: str) -> None:
+    try:
+        module = importlib.import_module(f"violinist.commands.{module_name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"violinist.commands.{module_name}":
+            raise
+        parser = sub.add_parser(name, help="(not built yet)")
+
+        def run(_: argparse.Namespace) -> int:
+            raise NotBuiltError(f"'violinist {label}' is not built yet")
+
+        parser.set_defaults(run=run)
+        return
+    parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
+    module.add_arguments(parser)
+    parser.set_defaults(run=module.run)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,28 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="A physics-simulated virtual violinist: a violin recording in, a violinist "
                     "playing it out (video, skeleton, BVH).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
-    demo = sub.add_parser("demo", help="run the whole pipeline on the built-in BWV 1004 excerpt")
-    demo.set_defaults(run=_not_built("demo"))
-
-    animate = sub.add_parser("animate", help="violin recording -> video of a violinist playing it")
-    animate.set_defaults(run=_not_built("animate"))
-
-    synth = sub.add_parser("synth", help="write a performer dataset (motion + audio)")
-    synth.set_defaults(run=_not_built("synth"))
-
+    for name, module_name in COMMANDS[:2]:
+        _add(sub, name, module_name, name)
     train = sub.add_parser("train", help="train A2B or the DDPG bowing arm")
     train_sub = train.add_subparsers(dest="model", metavar="MODEL", required=True)
-    train_sub.add_parser("a2b", help="train the audio-to-body LSTM").set_defaults(
-        run=_not_built("train a2b"))
-    train_sub.add_parser("ddpg", help="train the DDPG bowing-arm policy").set_defaults(
-        run=_not_built("train ddpg"))
-
-    evaluate = sub.add_parser("evaluate", help="metric tables on held-out pieces")
-    evaluate.set_defaults(run=_not_built("evaluate"))
-
-    bench = sub.add_parser("bench", help="speed and memory benchmark table")
-    bench.set_defaults(run=_not_built("bench"))
+    for name, module_name in TRAIN_COMMANDS:
+        _add(train_sub, name, module_name, f"train {name}")
+    for name, module_name in COMMANDS[2:]:
+        _add(sub, name, module_name, name)
     return parser
 
 

@@ -1,0 +1,384 @@
+"""Evaluation metrics on skeleton sequences (the design's "Metrics" section), pure numpy.
+
+Every metric takes arrays of shape ``(T, 15, 3)`` in metres at 30 fps (the project format of
+:mod:`models.skeleton`); a prediction and its ground truth must have the same number of frames.
+Inputs are computed in float64 whatever their dtype. Broken shapes, frame-count mismatches and
+non-finite values raise :class:`~models.errors.SkeletonError`; invalid parameters (a negative
+tolerance, ``alpha <= 0``) raise :class:`~models.errors.ViolinistError`.
+
+Choices made where the definitions leave room (each also stated in its function):
+
+- PCK radius: ``alpha`` times the ground truth's largest axis range, one radius for the whole
+  sequence: ``max over x, y, z of (max - min over all frames and joints)``. A joint is correct
+  in a frame when its Euclidean error is strictly below the radius. Errors are computed per
+  joint from ``(T, 15, 3)`` arrays, so a flattened ``(T, 45)`` layout is never reinterpreted as
+  ``(T, 3, 15)``.
+- Bowing attacks: a frame ``i`` is an attack on an axis when the velocity ``x[i+1] - x[i]``
+  has the opposite sign of the last non-zero velocity before it. Zero velocities (and, with a
+  ``deadband``, velocities no larger than it) carry no direction: a pause never makes an attack
+  by itself, and a pause followed by a reversal makes one attack, at the frame where the new
+  direction starts.
+- Attack matching: a maximum one-to-one matching of predicted to ground-truth attacks within
+  ``±tolerance`` frames (the size of a maximum bipartite matching, computed by a sorted sweep).
+  Empty sets: both empty gives precision = recall = F1 = 1; exactly one empty gives 0.
+- Range of motion: the mean over the three axes of the per-axis standard deviation over frames
+  of the joint's world position (not root-centred).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models.errors import SkeletonError, ViolinistError
+from models.skeleton import FPS, JOINT_INDEX, NUM_JOINTS, RIGHT_WRIST, bone_lengths
+
+AXES: tuple[str, ...] = ("x", "y", "z")
+
+PCK_ALPHAS: tuple[float, ...] = (0.1, 0.2)
+"""PCK thresholds reported by :func:`evaluate_sequences`, as fractions of the gt's axis range."""
+
+ATTACK_TOLERANCE_FRAMES = 3
+"""Bowing attacks match within ±3 frames (±100 ms at 30 fps), Kao & Su's evaluation window."""
+
+ATTACK_DEADBAND_M = 0.0
+"""Frame-to-frame displacement (m) at or below which the wrist counts as not moving. Zero keeps
+the plain sign-change definition; raise it to ignore sub-millimetre jitter of a prediction."""
+
+SPIKE_SPEED_M_PER_S = 3.0
+"""Wrist speed (m/s) above which a frame-to-frame step counts as a spike. A violinist's bow hand
+stays below about 2 m/s even in fast full-bow strokes (a 0.65 m bow drawn in 0.3 s); a step of
+10 cm in one 33 ms frame is a glitch of the motion, not playing."""
+
+_MIN_NORM = 1e-12
+"""Norms below this (m) count as zero where a metric would divide by them."""
+
+
+# --------------------------------------------------------------------------- input checks
+
+
+def _as_joints(joints: np.ndarray, name: str, min_frames: int = 1) -> np.ndarray:
+    """Check one ``(T, 15, 3)`` array with at least ``min_frames`` frames; return float64."""
+    arr = np.asarray(joints)
+    if arr.ndim != 3 or arr.shape[1:] != (NUM_JOINTS, 3):
+        raise SkeletonError(f"{name} must have shape (T, {NUM_JOINTS}, 3), got {arr.shape}")
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise SkeletonError(f"{name} must be numeric, got dtype {arr.dtype}")
+    if arr.shape[0] < min_frames:
+        raise SkeletonError(f"{name} needs at least {min_frames} frames, got {arr.shape[0]}")
+    arr = arr.astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise SkeletonError(f"{name} contains NaN or inf")
+    return arr
+
+
+def _as_pair(pred: np.ndarray, gt: np.ndarray,
+             min_frames: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Check a prediction and its ground truth: same frame count, float64 copies."""
+    pred_arr = _as_joints(pred, "prediction", min_frames)
+    gt_arr = _as_joints(gt, "ground truth", min_frames)
+    if len(pred_arr) != len(gt_arr):
+        raise SkeletonError(
+            f"prediction has {len(pred_arr)} frames, ground truth has {len(gt_arr)}"
+        )
+    return pred_arr, gt_arr
+
+
+def _joint_index(joint: int | str) -> int:
+    """A joint given by index (0-14) or by name from ``JOINT_NAMES``."""
+    if isinstance(joint, str):
+        if joint not in JOINT_INDEX:
+            raise SkeletonError(f"unknown joint name {joint!r}")
+        return JOINT_INDEX[joint]
+    index = int(joint)
+    if index != joint or not 0 <= index < NUM_JOINTS:
+        raise SkeletonError(f"joint index must be an integer in 0..{NUM_JOINTS - 1}, got {joint}")
+    return index
+
+
+# --------------------------------------------------------------------------- position errors
+
+
+def l1(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Mean absolute error over frames, joints and axes: (T,15,3), (T,15,3) -> metres."""
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    return float(np.mean(np.abs(pred_arr - gt_arr)))
+
+
+def l1_joint(pred: np.ndarray, gt: np.ndarray, joint: int | str) -> float:
+    """Mean absolute error of one joint over frames and axes: (T,15,3), (T,15,3) -> metres."""
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    j = _joint_index(joint)
+    return float(np.mean(np.abs(pred_arr[:, j] - gt_arr[:, j])))
+
+
+def right_wrist_l1(pred: np.ndarray, gt: np.ndarray) -> float:
+    """:func:`l1_joint` of the right (bowing) wrist, metres."""
+    return l1_joint(pred, gt, RIGHT_WRIST)
+
+
+def pck_radius(gt: np.ndarray, alpha: float) -> float:
+    """PCK distance threshold (m): ``alpha`` x the largest axis range of ``gt`` (T,15,3).
+
+    The range of an axis is ``max - min`` of that coordinate over all frames and all joints of
+    the sequence; the largest of the three ranges is the scale (for a standing violinist, the
+    height from the knees to the head).
+    """
+    if not np.isfinite(alpha) or alpha <= 0:
+        raise ViolinistError(f"PCK alpha must be > 0, got {alpha}")
+    gt_arr = _as_joints(gt, "ground truth")
+    extent = float(np.max(gt_arr.max(axis=(0, 1)) - gt_arr.min(axis=(0, 1))))
+    if extent < _MIN_NORM:
+        raise SkeletonError("ground truth has zero extent: all joints at one point")
+    return alpha * extent
+
+
+def pck(pred: np.ndarray, gt: np.ndarray, alpha: float) -> np.ndarray:
+    """Percentage of correct keypoints per joint: (T,15,3), (T,15,3) -> (15,) in [0, 1].
+
+    Joint ``j`` is correct in frame ``t`` when ``||pred[t, j] - gt[t, j]|| < pck_radius(gt,
+    alpha)`` (strictly below; see :func:`pck_radius`); entry ``j`` is the fraction of frames in
+    which it is correct.
+    """
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    radius = pck_radius(gt_arr, alpha)
+    errors = np.linalg.norm(pred_arr - gt_arr, axis=-1)  # (T, 15) metres
+    return np.mean(errors < radius, axis=0)
+
+
+def pck_mean(pred: np.ndarray, gt: np.ndarray, alpha: float) -> float:
+    """Mean over the 15 joints of :func:`pck`, in [0, 1]."""
+    return float(np.mean(pck(pred, gt, alpha)))
+
+
+# --------------------------------------------------------------------------- bowing attacks
+
+
+def attack_frames(trajectory: np.ndarray, deadband: float = ATTACK_DEADBAND_M) -> np.ndarray:
+    """Frames where a 1-D trajectory (T,) in metres reverses direction -> (K,) int, ascending.
+
+    The velocity is ``v[i] = x[i+1] - x[i]`` (m/frame). Velocities with ``|v| <= deadband``
+    carry no direction. Frame ``i`` is an attack when ``v[i]`` has a direction opposite to the
+    last directed velocity before it; so for ``x = [0, 1, 1, 0]`` the one attack is frame 2,
+    where the way back starts, and a pause between two moves the same way is no attack.
+    """
+    if not np.isfinite(deadband) or deadband < 0:
+        raise ViolinistError(f"attack deadband must be >= 0 m, got {deadband}")
+    x = np.asarray(trajectory, dtype=np.float64)
+    if x.ndim != 1:
+        raise SkeletonError(f"trajectory must have shape (T,), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise SkeletonError("trajectory contains NaN or inf")
+    velocity = np.diff(x)
+    direction = np.where(np.abs(velocity) > deadband, np.sign(velocity), 0.0)
+    moving = np.flatnonzero(direction)  # frames with a direction, ascending
+    reversals = direction[moving[1:]] != direction[moving[:-1]]
+    return moving[1:][reversals].astype(np.int64)
+
+
+def match_events(pred_frames: np.ndarray, gt_frames: np.ndarray,
+                 tolerance: int = ATTACK_TOLERANCE_FRAMES) -> list[tuple[int, int]]:
+    """One-to-one pairs ``(pred, gt)`` of event frames at most ``tolerance`` frames apart.
+
+    The pairing has maximum size (that of a maximum bipartite matching): both lists are sorted
+    and swept together; the earliest unpaired events pair up when within tolerance, otherwise
+    the earlier one is dropped, as no later event of the other list can be closer to it.
+    """
+    if int(tolerance) != tolerance or tolerance < 0:
+        raise ViolinistError(f"matching tolerance must be an integer >= 0 frames, got {tolerance}")
+    pred_sorted = np.sort(np.asarray(pred_frames, dtype=np.int64).ravel())
+    gt_sorted = np.sort(np.asarray(gt_frames, dtype=np.int64).ravel())
+    pairs: list[tuple[int, int]] = []
+    i = j = 0
+    while i < len(pred_sorted) and j < len(gt_sorted):
+        p, g = int(pred_sorted[i]), int(gt_sorted[j])
+        if abs(p - g) <= tolerance:
+            pairs.append((p, g))
+            i += 1
+            j += 1
+        elif g < p:
+            j += 1
+        else:
+            i += 1
+    return pairs
+
+
+def _detection_scores(num_matched: int, num_pred: int, num_gt: int) -> tuple[float, float, float]:
+    """Precision, recall, F1 from counts; both sets empty -> (1, 1, 1), one empty -> zeros."""
+    if num_pred == 0 and num_gt == 0:
+        return 1.0, 1.0, 1.0
+    precision = num_matched / num_pred if num_pred else 0.0
+    recall = num_matched / num_gt if num_gt else 0.0
+    f1 = 2.0 * num_matched / (num_pred + num_gt)
+    return precision, recall, f1
+
+
+def bowing_attack_f1(pred: np.ndarray, gt: np.ndarray,
+                     tolerance: int = ATTACK_TOLERANCE_FRAMES, joint: int | str = RIGHT_WRIST,
+                     deadband: float = ATTACK_DEADBAND_M) -> dict[str, float]:
+    """Bowing-attack detection scores of ``joint`` (the right wrist), (T,15,3) x 2 -> dict.
+
+    Per axis, attacks are the direction reversals of :func:`attack_frames`, paired by
+    :func:`match_events` within ``±tolerance`` frames. Keys: ``precision_x``, ``recall_x``,
+    ``f1_x`` (and ``_y``, ``_z``), each in [0, 1], and ``f1``, the mean F1 over the three axes.
+    """
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    j = _joint_index(joint)
+    scores: dict[str, float] = {}
+    f1_per_axis = []
+    for axis, name in enumerate(AXES):
+        pred_attacks = attack_frames(pred_arr[:, j, axis], deadband)
+        gt_attacks = attack_frames(gt_arr[:, j, axis], deadband)
+        matched = len(match_events(pred_attacks, gt_attacks, tolerance))
+        precision, recall, f1 = _detection_scores(matched, len(pred_attacks), len(gt_attacks))
+        scores[f"precision_{name}"] = precision
+        scores[f"recall_{name}"] = recall
+        scores[f"f1_{name}"] = f1
+        f1_per_axis.append(f1)
+    scores["f1"] = float(np.mean(f1_per_axis))
+    return scores
+
+
+# --------------------------------------------------------------------------- pose similarity
+
+
+def cosine_similarity(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Mean over frames of the cosine between matched frames, (T,15,3) x 2 -> [-1, 1].
+
+    Each frame is root-centred and flattened to a 45-vector; frame ``t`` of the prediction is
+    compared with frame ``t`` of the ground truth only (the diagonal of the T x T matrix).
+    """
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    pred_flat = (pred_arr - pred_arr[:, :1]).reshape(len(pred_arr), -1)
+    gt_flat = (gt_arr - gt_arr[:, :1]).reshape(len(gt_arr), -1)
+    pred_norm = np.linalg.norm(pred_flat, axis=1)
+    gt_norm = np.linalg.norm(gt_flat, axis=1)
+    if np.any(pred_norm < _MIN_NORM) or np.any(gt_norm < _MIN_NORM):
+        raise SkeletonError("a frame has every joint at the root: its direction is undefined")
+    cosines = np.sum(pred_flat * gt_flat, axis=1) / (pred_norm * gt_norm)
+    return float(np.mean(cosines))
+
+
+def range_of_motion(joints: np.ndarray, joint: int | str = RIGHT_WRIST) -> float:
+    """Spread of one joint's trajectory: mean over axes of the std over frames, (T,15,3) -> m.
+
+    World coordinates, not root-centred; population std (``ddof=0``).
+    """
+    arr = _as_joints(joints, "skeleton")
+    return float(np.mean(np.std(arr[:, _joint_index(joint)], axis=0)))
+
+
+def range_of_motion_ratio(pred: np.ndarray, gt: np.ndarray,
+                          joint: int | str = RIGHT_WRIST) -> float:
+    """:func:`range_of_motion` of the prediction over that of the ground truth (1 = same)."""
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    gt_rom = range_of_motion(gt_arr, joint)
+    if gt_rom < _MIN_NORM:
+        raise SkeletonError("ground-truth joint does not move: range-of-motion ratio undefined")
+    return range_of_motion(pred_arr, joint) / gt_rom
+
+
+# --------------------------------------------------------------------------- smoothness
+
+
+def mean_jerk(seq: np.ndarray, fps: float = FPS, joint: int | str | None = None) -> float:
+    """Mean jerk magnitude, (T>=4, 15, 3) -> m/s^3.
+
+    Jerk is the third finite difference along time times ``fps**3``; its Euclidean norm is
+    averaged over the T-3 frames and over all joints (or only ``joint`` when given).
+    """
+    if not np.isfinite(fps) or fps <= 0:
+        raise ViolinistError(f"fps must be > 0, got {fps}")
+    arr = _as_joints(seq, "skeleton", min_frames=4)
+    if joint is not None:
+        j = _joint_index(joint)
+        arr = arr[:, j : j + 1]
+    jerk = np.diff(arr, n=3, axis=0) * fps**3  # (T-3, J, 3) m/s^3
+    return float(np.mean(np.linalg.norm(jerk, axis=-1)))
+
+
+def spike_count(seq: np.ndarray, threshold_m_per_s: float = SPIKE_SPEED_M_PER_S,
+                joint: int | str = RIGHT_WRIST, fps: float = FPS) -> int:
+    """Number of frame-to-frame steps of ``joint`` faster than the threshold, (T,15,3) -> int.
+
+    Speed of step ``t`` is ``||x[t+1] - x[t]|| * fps`` (m/s); a step strictly faster than
+    ``threshold_m_per_s`` counts once. A displaced single frame that comes back makes two.
+    """
+    if not np.isfinite(threshold_m_per_s) or threshold_m_per_s <= 0:
+        raise ViolinistError(f"spike threshold must be > 0 m/s, got {threshold_m_per_s}")
+    if not np.isfinite(fps) or fps <= 0:
+        raise ViolinistError(f"fps must be > 0, got {fps}")
+    arr = _as_joints(seq, "skeleton")
+    track = arr[:, _joint_index(joint)]
+    speed = np.linalg.norm(np.diff(track, axis=0), axis=-1) * fps
+    return int(np.count_nonzero(speed > threshold_m_per_s))
+
+
+# --------------------------------------------------------------------------- kinematic validity
+
+
+def bone_length_std(seq: np.ndarray) -> np.ndarray:
+    """Standard deviation over frames of each bone's length, (T,15,3) -> (14,) metres.
+
+    Bones in the order of ``models.skeleton.BONES``; population std (``ddof=0``).
+    """
+    arr = _as_joints(seq, "skeleton")
+    return np.std(bone_lengths(arr), axis=0)
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def evaluate_sequences(pred: np.ndarray, gt: np.ndarray, fps: float = FPS) -> dict[str, float]:
+    """All scalar metrics of a prediction against its ground truth, (T>=4,15,3) x 2 -> dict.
+
+    Keys, in this order: ``l1``, ``l1_right_wrist`` (m); ``pck@0.1``, ``pck@0.2`` (mean over
+    joints); ``bowing_f1`` (mean over axes, ±3 frames); ``cosine``; ``rom_ratio`` (right wrist);
+    and of the prediction alone: ``jerk`` (m/s^3, all joints), ``spikes`` (right-wrist steps
+    over :data:`SPIKE_SPEED_M_PER_S`), ``bone_std_max`` (m, the largest bone-length std).
+    """
+    pred_arr, gt_arr = _as_pair(pred, gt, min_frames=4)
+    metrics: dict[str, float] = {
+        "l1": l1(pred_arr, gt_arr),
+        "l1_right_wrist": right_wrist_l1(pred_arr, gt_arr),
+    }
+    for alpha in PCK_ALPHAS:
+        metrics[f"pck@{alpha:g}"] = pck_mean(pred_arr, gt_arr, alpha)
+    metrics["bowing_f1"] = bowing_attack_f1(pred_arr, gt_arr)["f1"]
+    metrics["cosine"] = cosine_similarity(pred_arr, gt_arr)
+    metrics["rom_ratio"] = range_of_motion_ratio(pred_arr, gt_arr)
+    metrics["jerk"] = mean_jerk(pred_arr, fps=fps)
+    metrics["spikes"] = float(spike_count(pred_arr, fps=fps))
+    metrics["bone_std_max"] = float(np.max(bone_length_std(pred_arr)))
+    return metrics
+
+
+def _format_number(value: float) -> str:
+    """Four significant digits; whole numbers without a decimal point."""
+    value = float(value)
+    if not np.isfinite(value):
+        return str(value)
+    if value.is_integer() and abs(value) < 1e9:
+        return str(int(value))
+    return f"{value:.4g}"
+
+
+def format_table(rows: dict[str, dict[str, float]]) -> str:
+    """A Markdown table: one row per method, one column per metric key.
+
+    Columns are the union of the rows' keys in first-seen order; a metric a row lacks shows
+    as ``-``. Numbers get four significant digits. Returns the table without a final newline.
+    """
+    if not rows:
+        raise ViolinistError("no results to tabulate")
+    columns: list[str] = []
+    for metrics in rows.values():
+        columns.extend(key for key in metrics if key not in columns)
+    lines = [
+        "| " + " | ".join(["method", *columns]) + " |",
+        "| " + " | ".join(["---"] + ["---:"] * len(columns)) + " |",
+    ]
+    for method, metrics in rows.items():
+        cells = [str(method).replace("|", "\\|")]
+        cells += [_format_number(metrics[key]) if key in metrics else "-" for key in columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

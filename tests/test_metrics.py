@@ -1,0 +1,414 @@
+"""Metrics on hand-made skeletons whose answers are known on paper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import metrics
+from models.errors import SkeletonError, ViolinistError
+from models.skeleton import BONES, JOINT_INDEX, NUM_JOINTS, RIGHT_WRIST
+
+FPS = 30.0
+OFFSET = np.array([0.01, -0.02, 0.03])
+OFFSET_NORM = float(np.linalg.norm(OFFSET))  # sqrt(0.0014) = 0.0374 m
+
+# A standing violinist (z up, facing -y): knees at z = 0, head top at z = 1, so the largest
+# axis range is exactly 1.0 m; x spans 0.55 m and y 0.3 m.
+POSE = np.array([
+    [0.00, 0.00, 0.45],   # hip
+    [-0.10, 0.00, 0.45],  # right hip
+    [-0.10, 0.00, 0.00],  # right knee
+    [0.10, 0.00, 0.45],   # left hip
+    [0.10, 0.00, 0.00],   # left knee
+    [0.00, 0.00, 0.65],   # spine
+    [0.00, 0.00, 0.85],   # thorax
+    [0.00, -0.05, 0.92],  # neck
+    [0.00, -0.05, 1.00],  # head
+    [0.18, 0.00, 0.82],   # left shoulder
+    [0.25, -0.15, 0.70],  # left elbow
+    [0.10, -0.30, 0.70],  # left wrist
+    [-0.18, 0.00, 0.82],  # right shoulder
+    [-0.25, -0.10, 0.62], # right elbow
+    [-0.30, -0.25, 0.65], # right wrist
+])
+
+
+def still(frames: int) -> np.ndarray:
+    """The pose held for ``frames`` frames: (frames, 15, 3)."""
+    return np.repeat(POSE[None], frames, axis=0)
+
+
+def bowing(frames: int = 100, period: int = 20, amplitude: float = 0.1) -> np.ndarray:
+    """The pose with the right wrist on sines of ``period`` frames: x sine, y cosine, z -sine.
+
+    x and z turn at frames 5, 15, ..., y at 10, 20, ... (every half period): all integers.
+    """
+    seq = still(frames)
+    phase = 2 * np.pi * np.arange(frames) / period
+    seq[:, RIGHT_WRIST, 0] += amplitude * np.sin(phase)
+    seq[:, RIGHT_WRIST, 1] += amplitude * np.cos(phase)
+    seq[:, RIGHT_WRIST, 2] -= amplitude * np.sin(phase)
+    return seq
+
+
+def delayed(seq: np.ndarray, frames: int) -> np.ndarray:
+    """``seq`` late by ``frames``: the first pose is held, then pred[t] = seq[t - frames]."""
+    return np.concatenate([np.repeat(seq[:1], frames, axis=0), seq[:-frames]])
+
+
+# --------------------------------------------------------------------------- L1 and PCK
+
+
+def test_shift_by_known_offset_gives_l1_of_mean_abs_offset():
+    gt = bowing()
+    pred = gt + OFFSET
+    # (0.01 + 0.02 + 0.03) / 3 = 0.02 m on every joint
+    assert metrics.l1(pred, gt) == pytest.approx(0.02, abs=1e-12)
+    assert metrics.right_wrist_l1(pred, gt) == pytest.approx(0.02, abs=1e-12)
+    assert metrics.l1_joint(pred, gt, "head") == pytest.approx(0.02, abs=1e-12)
+
+
+def test_l1_joint_sees_only_its_joint():
+    gt = still(10)
+    pred = gt.copy()
+    pred[:, RIGHT_WRIST, 0] += 0.03
+    assert metrics.l1_joint(pred, gt, RIGHT_WRIST) == pytest.approx(0.01)
+    assert metrics.l1_joint(pred, gt, JOINT_INDEX["left_wrist"]) == 0.0
+    assert metrics.l1(pred, gt) == pytest.approx(0.03 / (3 * NUM_JOINTS))
+
+
+def test_pck_radius_is_alpha_times_largest_axis_range_over_the_sequence():
+    assert metrics.pck_radius(still(5), 0.1) == pytest.approx(0.1)
+    gt = still(5)
+    gt[3, 8, 2] = 1.5  # one frame's head 0.5 m higher: the z range becomes 1.5 m
+    assert metrics.pck_radius(gt, 0.2) == pytest.approx(0.3)
+
+
+def test_pck_with_threshold_above_and_below_the_offset_norm():
+    gt = bowing()
+    assert metrics.pck_radius(gt, 0.1) == pytest.approx(0.1)  # the wrist stays inside 1 m
+    pred = gt + OFFSET
+    above = metrics.pck(pred, gt, alpha=OFFSET_NORM * 1.01)
+    below = metrics.pck(pred, gt, alpha=OFFSET_NORM * 0.99)
+    assert above.shape == (NUM_JOINTS,)
+    np.testing.assert_array_equal(above, np.ones(NUM_JOINTS))
+    np.testing.assert_array_equal(below, np.zeros(NUM_JOINTS))
+    assert metrics.pck_mean(pred, gt, OFFSET_NORM * 1.01) == 1.0
+
+
+def test_pck_counts_frames_per_joint():
+    gt = still(10)
+    pred = gt.copy()
+    pred[:4, RIGHT_WRIST] += [0.5, 0.0, 0.0]  # wrist wrong in 4 of 10 frames
+    expected = np.ones(NUM_JOINTS)
+    expected[RIGHT_WRIST] = 0.6
+    np.testing.assert_allclose(metrics.pck(pred, gt, 0.1), expected)
+    assert metrics.pck_mean(pred, gt, 0.1) == pytest.approx(14.6 / 15)
+
+
+def reshape_without_transpose_pck(pred: np.ndarray, gt: np.ndarray, radius: float) -> np.ndarray:
+    """The mistaken recipe: (T,45) read as (T,3,15), i.e. x0..x14 | y0..y14 | z0..z14."""
+    frames = len(gt)
+    wrong_pred = pred.reshape(frames, 45).reshape(frames, 3, NUM_JOINTS)
+    wrong_gt = gt.reshape(frames, 45).reshape(frames, 3, NUM_JOINTS)
+    errors = np.linalg.norm(wrong_pred - wrong_gt, axis=1)  # (T, 15) "joints"
+    return np.mean(errors < radius, axis=0)
+
+
+def test_per_joint_pck_differs_from_reshape_without_transpose():
+    gt = bowing()
+    pred = gt.copy()
+    step = 0.07  # per axis below the 0.1 m radius, but sqrt(3) * 0.07 = 0.121 m above it
+    pred[:, RIGHT_WRIST] += step
+    radius = metrics.pck_radius(gt, 0.1)
+    right = metrics.pck(pred, gt, 0.1)
+    wrong = reshape_without_transpose_pck(pred, gt, radius)
+    expected = np.ones(NUM_JOINTS)
+    expected[RIGHT_WRIST] = 0.0
+    np.testing.assert_array_equal(right, expected)
+    # flat entries 42, 43, 44 (the wrist's x, y, z) land in "joints" 12, 13, 14 of the z row,
+    # each with a single 0.07 m component: every "joint" passes
+    np.testing.assert_array_equal(wrong, np.ones(NUM_JOINTS))
+    assert metrics.pck_mean(pred, gt, 0.1) == pytest.approx(14 / 15)
+    assert np.mean(wrong) == 1.0
+
+
+# --------------------------------------------------------------------------- bowing attacks
+
+
+def test_sine_wave_attacks_are_its_turning_frames():
+    gt = bowing(frames=100, period=20)
+    wrist = gt[:, RIGHT_WRIST]
+    np.testing.assert_array_equal(metrics.attack_frames(wrist[:, 0]), np.arange(5, 100, 10))
+    np.testing.assert_array_equal(metrics.attack_frames(wrist[:, 1]), np.arange(10, 100, 10))
+    np.testing.assert_array_equal(metrics.attack_frames(wrist[:, 2]), np.arange(5, 100, 10))
+
+
+def test_delay_within_tolerance_scores_one():
+    gt = bowing()
+    scores = metrics.bowing_attack_f1(delayed(gt, 2), gt, tolerance=3)
+    assert scores["f1"] == 1.0
+    for axis in metrics.AXES:
+        assert scores[f"precision_{axis}"] == 1.0
+        assert scores[f"recall_{axis}"] == 1.0
+
+
+def test_delay_beyond_tolerance_scores_zero():
+    gt = bowing()
+    # turns move 5 frames late: halfway between two gt turns 10 frames apart, none within 3
+    scores = metrics.bowing_attack_f1(delayed(gt, 5), gt, tolerance=3)
+    assert scores["f1"] == 0.0
+    assert {scores[f"f1_{axis}"] for axis in metrics.AXES} == {0.0}
+    # with a tolerance of 5 every late turn finds its gt turn again
+    assert metrics.bowing_attack_f1(delayed(gt, 5), gt, tolerance=5)["f1_x"] == pytest.approx(
+        2 * 9 / (9 + 10)  # 9 predicted turns (the 10th falls past the end), 10 true ones
+    )
+
+
+def test_pause_is_no_attack_and_pause_then_reversal_is_one():
+    np.testing.assert_array_equal(metrics.attack_frames(np.array([0.0, 1, 1, 2])), [])
+    np.testing.assert_array_equal(metrics.attack_frames(np.array([0.0, 1, 1, 0])), [2])
+    np.testing.assert_array_equal(metrics.attack_frames(np.array([0.0, 1, 0, 1, 0])), [1, 2, 3])
+    np.testing.assert_array_equal(metrics.attack_frames(np.zeros(6)), [])
+    np.testing.assert_array_equal(metrics.attack_frames(np.array([5.0])), [])
+
+
+def test_deadband_ignores_jitter_on_a_held_bow():
+    held = np.array([0.0, 0.1, 0.2, 0.2 + 1e-6, 0.2 - 1e-6, 0.2, 0.3, 0.2])
+    # velocities +, +, +1e-6, -2e-6, +1e-6, +, -: the micro-wobble reverses twice
+    np.testing.assert_array_equal(metrics.attack_frames(held), [3, 4, 6])
+    np.testing.assert_array_equal(metrics.attack_frames(held, deadband=1e-5), [6])
+
+
+def test_empty_attack_sets():
+    gt = still(30)
+    moving = bowing(frames=30)
+    both_empty = metrics.bowing_attack_f1(still(30), gt)
+    assert both_empty == {f"{score}_{axis}": 1.0 for axis in metrics.AXES
+                          for score in ("precision", "recall", "f1")} | {"f1": 1.0}
+    pred_empty = metrics.bowing_attack_f1(still(30), moving)
+    assert pred_empty["f1"] == 0.0 and pred_empty["recall_x"] == 0.0
+    gt_empty = metrics.bowing_attack_f1(moving, gt)
+    assert gt_empty["f1"] == 0.0 and gt_empty["precision_x"] == 0.0
+
+
+def test_match_events_is_one_to_one_and_maximal():
+    # nearest-first would pair 3 with 4 and leave 7 alone; the maximum pairing has two pairs
+    assert metrics.match_events([3, 7], [0, 4], tolerance=3) == [(3, 0), (7, 4)]
+    # two predictions near one true event: only one of them counts
+    assert metrics.match_events([10, 11], [10], tolerance=3) == [(10, 10)]
+    assert metrics.match_events([], [1, 2], tolerance=3) == []
+    assert metrics.match_events([5], [8], tolerance=3) == [(5, 8)]
+    assert metrics.match_events([5], [9], tolerance=3) == []
+
+
+def test_partial_match_precision_recall():
+    gt = still(40)
+    pred = still(40)
+    # gt x turns at 10, 20, 30; pred at 10 and 25 (25 is 5 from both 20 and 30)
+    gt[:, RIGHT_WRIST, 0] += np.abs(((np.arange(40) - 10) % 20) - 10) * 0.01
+    pred_x = np.interp(np.arange(40), [0, 10, 25, 39], [0.0, 0.1, -0.05, 0.09])
+    pred[:, RIGHT_WRIST, 0] += pred_x
+    np.testing.assert_array_equal(metrics.attack_frames(gt[:, RIGHT_WRIST, 0]), [10, 20, 30])
+    np.testing.assert_array_equal(metrics.attack_frames(pred[:, RIGHT_WRIST, 0]), [10, 25])
+    scores = metrics.bowing_attack_f1(pred, gt)
+    assert scores["precision_x"] == pytest.approx(1 / 2)
+    assert scores["recall_x"] == pytest.approx(1 / 3)
+    assert scores["f1_x"] == pytest.approx(2 * 1 / (2 + 3))
+    assert scores["f1"] == pytest.approx((0.4 + 1.0 + 1.0) / 3)  # y, z: nothing moves
+
+
+# --------------------------------------------------------------------------- similarity, ROM
+
+
+def test_cosine_of_itself_and_its_negation():
+    seq = bowing()
+    assert metrics.cosine_similarity(seq, seq) == pytest.approx(1.0)
+    assert metrics.cosine_similarity(-seq, seq) == pytest.approx(-1.0)
+    # root-centred: a translated copy is still the same pose
+    assert metrics.cosine_similarity(seq + [3.0, -1.0, 0.5], seq) == pytest.approx(1.0)
+
+
+def test_cosine_pairs_matched_frames_not_all_pairs():
+    seq = np.zeros((2, NUM_JOINTS, 3))
+    seq[0, 1] = [1.0, 0.0, 0.0]  # frame 0 points along x, frame 1 along y: orthogonal poses
+    seq[1, 1] = [0.0, 1.0, 0.0]
+    assert metrics.cosine_similarity(seq, seq) == pytest.approx(1.0)
+    flat = seq.reshape(2, -1)
+    unit = flat / np.linalg.norm(flat, axis=1, keepdims=True)
+    assert np.mean(unit @ unit.T) == pytest.approx(0.5)  # the T x T mean would say 0.5
+
+
+def test_rom_ratio_of_scaled_copy():
+    gt = bowing()
+    wrist = gt[:, RIGHT_WRIST]
+    pred = gt.copy()
+    pred[:, RIGHT_WRIST] = wrist.mean(axis=0) + 0.5 * (wrist - wrist.mean(axis=0))
+    assert metrics.range_of_motion_ratio(pred, gt) == pytest.approx(0.5)
+    assert metrics.range_of_motion_ratio(gt + 1.0, gt) == pytest.approx(1.0)
+
+
+def test_range_of_motion_is_mean_of_per_axis_std():
+    seq = still(4)
+    seq[:, RIGHT_WRIST, 0] += [0.1, -0.1, 0.1, -0.1]  # std 0.1 on x, 0 on y and z
+    assert metrics.range_of_motion(seq) == pytest.approx(0.1 / 3)
+
+
+# --------------------------------------------------------------------------- smoothness
+
+
+def test_jerk_of_constant_velocity_is_zero():
+    t = np.arange(60)[:, None, None] / FPS
+    seq = still(60) + t * np.array([0.3, -0.2, 0.1])
+    assert metrics.mean_jerk(seq, fps=FPS) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_jerk_of_cubic_motion_is_six():
+    t = np.arange(45) / FPS  # seconds
+    seq = still(45)
+    seq[:, :, 0] += (t**3)[:, None]  # every joint: x = t^3, so x''' = 6 m/s^3
+    assert metrics.mean_jerk(seq, fps=FPS) == pytest.approx(6.0, rel=1e-6)
+    wrist_only = still(45)
+    wrist_only[:, RIGHT_WRIST, 2] += 2.0 * t**3  # z''' = 12 m/s^3 on one joint of 15
+    assert metrics.mean_jerk(wrist_only, fps=FPS, joint=RIGHT_WRIST) == pytest.approx(12.0)
+    assert metrics.mean_jerk(wrist_only, fps=FPS) == pytest.approx(12.0 / NUM_JOINTS)
+
+
+def test_spike_count_of_one_jump():
+    seq = still(30)
+    seq[:, RIGHT_WRIST, 0] += np.arange(30) * 0.01  # 0.3 m/s
+    seq[15:, RIGHT_WRIST, 0] += 0.5                 # one step of 0.51 m = 15.3 m/s
+    assert metrics.spike_count(seq) == 1
+    assert metrics.spike_count(seq, threshold_m_per_s=0.2) == 29  # every step beats 0.2 m/s
+    outlier = still(30)
+    outlier[10, RIGHT_WRIST, 1] += 0.2  # out and back: 6 m/s twice
+    assert metrics.spike_count(outlier) == 2
+    assert metrics.spike_count(outlier, joint="left_wrist") == 0
+
+
+def test_bone_std_of_rigid_motion_is_zero():
+    angles = np.linspace(0.0, np.pi, 50)
+    cos, sin = np.cos(angles), np.sin(angles)
+    rot = np.zeros((50, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = cos, -sin, sin, cos, 1
+    seq = np.einsum("tij,kj->tki", rot, POSE) + np.linspace(0, 1, 50)[:, None, None]
+    stds = metrics.bone_length_std(seq)
+    assert stds.shape == (len(BONES),) == (14,)
+    np.testing.assert_allclose(stds, 0.0, atol=1e-12)
+
+
+def test_bone_std_of_a_stretching_forearm():
+    seq = still(10)
+    forearm = seq[0, RIGHT_WRIST] - seq[0, JOINT_INDEX["right_elbow"]]
+    length = np.linalg.norm(forearm)
+    seq[1::2, RIGHT_WRIST] += forearm / length * 0.02  # length alternates L, L + 2 cm
+    stds = metrics.bone_length_std(seq)
+    bone = BONES.index((JOINT_INDEX["right_elbow"], RIGHT_WRIST))
+    assert stds[bone] == pytest.approx(0.01)
+    assert np.count_nonzero(stds > 1e-12) == 1
+
+
+# --------------------------------------------------------------------------- reports
+
+
+EVALUATE_KEYS = ["l1", "l1_right_wrist", "pck@0.1", "pck@0.2", "bowing_f1", "cosine",
+                 "rom_ratio", "jerk", "spikes", "bone_std_max"]
+
+
+def test_evaluate_sequences_of_a_perfect_prediction():
+    gt = bowing()
+    result = metrics.evaluate_sequences(gt, gt)
+    assert list(result) == EVALUATE_KEYS
+    assert all(isinstance(v, float) for v in result.values())
+    assert result["l1"] == 0.0 and result["l1_right_wrist"] == 0.0
+    assert result["pck@0.1"] == 1.0 and result["pck@0.2"] == 1.0
+    assert result["bowing_f1"] == 1.0
+    assert result["cosine"] == pytest.approx(1.0) and result["rom_ratio"] == pytest.approx(1.0)
+    assert result["jerk"] == pytest.approx(metrics.mean_jerk(gt))
+    assert result["spikes"] == 0.0
+    # only the wrist moves, so the forearm stretches: its std is the largest
+    bone = BONES.index((JOINT_INDEX["right_elbow"], RIGHT_WRIST))
+    assert result["bone_std_max"] == pytest.approx(metrics.bone_length_std(gt)[bone])
+
+
+def test_evaluate_sequences_of_a_shifted_prediction():
+    gt = bowing()
+    result = metrics.evaluate_sequences(gt + OFFSET, gt)
+    assert result["l1"] == pytest.approx(0.02)
+    assert result["pck@0.1"] == 1.0  # 0.037 m error < 0.1 m radius
+    assert result["bowing_f1"] == 1.0 and result["rom_ratio"] == pytest.approx(1.0)
+
+
+def test_format_table_markdown():
+    rows = {
+        "A2B": {"l1": 0.0234567, "spikes": 3.0},
+        "A2B-DDPG": {"l1": 0.02, "spikes": 0.0, "jerk": 151.234},
+    }
+    assert metrics.format_table(rows) == (
+        "| method | l1 | spikes | jerk |\n"
+        "| --- | ---: | ---: | ---: |\n"
+        "| A2B | 0.02346 | 3 | - |\n"
+        "| A2B-DDPG | 0.02 | 0 | 151.2 |"
+    )
+
+
+def test_format_table_of_evaluated_rows_has_one_line_per_method():
+    gt = bowing()
+    table = metrics.format_table({"copy": metrics.evaluate_sequences(gt, gt),
+                                  "shift": metrics.evaluate_sequences(gt + OFFSET, gt)})
+    lines = table.splitlines()
+    assert lines[0] == "| method | " + " | ".join(EVALUATE_KEYS) + " |"
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| copy", "| shift"]
+    with pytest.raises(ViolinistError):
+        metrics.format_table({})
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_length_mismatch_raises():
+    with pytest.raises(SkeletonError, match="100 frames, ground truth has 99"):
+        metrics.l1(bowing(100), bowing(99))
+    with pytest.raises(SkeletonError):
+        metrics.bowing_attack_f1(bowing(100), bowing(99))
+    with pytest.raises(SkeletonError):
+        metrics.cosine_similarity(bowing(100), bowing(99))
+
+
+@pytest.mark.parametrize("bad", [
+    np.zeros((10, 14, 3)), np.zeros((10, 45)), np.zeros((10, 15, 2)), np.zeros((0, 15, 3)),
+    np.full((10, 15, 3), np.nan), np.array([["a"] * 3] * 15)[None],
+])
+def test_bad_shapes_raise_skeleton_error(bad):
+    with pytest.raises(SkeletonError):
+        metrics.l1(bad, bad)
+    with pytest.raises(SkeletonError):
+        metrics.bone_length_std(bad)
+
+
+def test_bad_parameters_raise():
+    gt = bowing()
+    with pytest.raises(ViolinistError):
+        metrics.pck(gt, gt, alpha=0.0)
+    with pytest.raises(ViolinistError):
+        metrics.bowing_attack_f1(gt, gt, tolerance=-1)
+    with pytest.raises(ViolinistError):
+        metrics.spike_count(gt, threshold_m_per_s=-1.0)
+    with pytest.raises(ViolinistError):
+        metrics.mean_jerk(gt, fps=0.0)
+    with pytest.raises(SkeletonError):
+        metrics.l1_joint(gt, gt, 15)
+    with pytest.raises(SkeletonError):
+        metrics.l1_joint(gt, gt, "right_toe")
+    with pytest.raises(SkeletonError, match="at least 4 frames"):
+        metrics.mean_jerk(gt[:3])
+
+
+def test_degenerate_ground_truth_raises():
+    with pytest.raises(SkeletonError, match="zero extent"):
+        metrics.pck(np.zeros((5, 15, 3)), np.zeros((5, 15, 3)), 0.1)
+    with pytest.raises(SkeletonError, match="does not move"):
+        metrics.range_of_motion_ratio(bowing(10), still(10))
+    with pytest.raises(SkeletonError, match="every joint at the root"):
+        metrics.cosine_similarity(np.zeros((5, 15, 3)), bowing(5))

@@ -1,0 +1,279 @@
+"""Skeleton exports for animation tools: ``.npz`` (the project's format), ``.json`` and ``.bvh``.
+
+BVH: the 15-joint hierarchy of models.skeleton (root ``hip`` with position channels, every other
+joint with ZXY Euler rotations in degrees), offsets from the sequence's mean bone lengths and
+the directions of its first frame, one motion frame per skeleton frame (1/30 s). Rotations are
+solved from the joint positions: each joint's world rotation is the best rigid rotation
+(Kabsch) that carries its rest child offsets onto the posed ones; a joint with one child takes
+the smallest rotation from its parent's frame. For a rigid body (the simulated violinist) the
+BVH's forward kinematics gives the skeleton back to well under a millimetre.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import ViolinistError
+from models.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS, SkeletonSequence, bone_lengths
+
+EXPORT_FORMATS = (".npz", ".json", ".bvh")
+_CHILDREN: tuple[tuple[int, ...], ...] = tuple(
+    tuple(c for c, p in enumerate(PARENTS) if p == j) for j in range(NUM_JOINTS))
+_BVH_SCALE = 100.0
+"""BVH files are written in centimetres (what most animation tools assume)."""
+
+
+class ExportError(ViolinistError):
+    """An export path with an unknown extension or an unwritable destination."""
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise ExportError(f"output folder does not exist: {path.parent}")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".part",
+                                   dir=path.parent)
+    except OSError as exc:
+        raise ExportError(f"cannot write to {path.parent}: {exc.strerror}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def export_skeleton(sequence: SkeletonSequence, path: str | os.PathLike) -> Path:
+    """Write ``sequence`` to ``path``; the format follows the extension (.npz, .json, .bvh)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in EXPORT_FORMATS:
+        raise ExportError(f"unknown export format {suffix!r}: use one of {', '.join(EXPORT_FORMATS)}")
+    if not path.parent.is_dir():
+        raise ExportError(f"output folder does not exist: {path.parent}")
+    if not os.access(path.parent, os.W_OK):
+        raise ExportError(f"output folder is not writable: {path.parent}")
+    if suffix == ".npz":
+        sequence.save(path)
+    elif suffix == ".json":
+        _atomic_text(path, to_json(sequence))
+    else:
+        _atomic_text(path, to_bvh(sequence))
+    return path
+
+
+def to_json(sequence: SkeletonSequence) -> str:
+    """JSON: ``{"fps", "joint_names", "units": "m", "joints": [[[x,y,z] x 15] x T]}``."""
+    doc = {
+        "fps": sequence.fps,
+        "units": "m",
+        "axes": "z up, facing -y",
+        "joint_names": list(JOINT_NAMES),
+        "parents": list(PARENTS),
+        "joints": np.round(sequence.joints.astype(np.float64), 6).tolist(),
+    }
+    return json.dumps(doc, separators=(",", ":"))
+
+
+# ----------------------------------------------------------------------------- rotations
+
+
+def _kabsch(rest: np.ndarray, posed: np.ndarray) -> np.ndarray:
+    """Rotation R (3,3) minimising sum |R rest_i - posed_i|^2 over rows (k,3)."""
+    h = rest.T @ posed
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+
+
+def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation (3,3) taking direction a onto direction b."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-9:  # opposite: rotate pi about any axis perpendicular to a
+        axis = np.cross(a, [1.0, 0, 0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0, 1.0, 0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def _euler_zxy(r: np.ndarray) -> np.ndarray:
+    """R = Rz(a) Rx(b) Ry(c) -> (a, b, c) degrees (BVH channel order Zrotation Xrotation Yrotation)."""
+    b = np.arcsin(np.clip(r[2, 1], -1.0, 1.0))
+    if abs(r[2, 1]) < 1 - 1e-9:
+        a = np.arctan2(-r[0, 1], r[1, 1])
+        c = np.arctan2(-r[2, 0], r[2, 2])
+    else:  # gimbal lock: put everything in a
+        a = np.arctan2(r[1, 0], r[0, 0])
+        c = 0.0
+    return np.degrees([a, b, c])
+
+
+def _rot_zxy(angles_deg: np.ndarray) -> np.ndarray:
+    a, b, c = np.radians(angles_deg)
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+    ry = np.array([[np.cos(c), 0, np.sin(c)], [0, 1, 0], [-np.sin(c), 0, np.cos(c)]])
+    return rz @ rx @ ry
+
+
+def _rest_offsets(joints: np.ndarray) -> np.ndarray:
+    """(15,3) offsets of each joint from its parent: first frame's directions, mean lengths."""
+    lengths = bone_lengths(joints).mean(axis=0)
+    offsets = np.zeros((NUM_JOINTS, 3))
+    bone = 0
+    for child, parent in enumerate(PARENTS):
+        if parent < 0:
+            continue
+        d = joints[0, child] - joints[0, parent]
+        offsets[child] = d / max(np.linalg.norm(d), 1e-9) * lengths[bone]
+        bone += 1
+    return offsets
+
+
+def _world_rotations(joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(T,15,3,3) world rotation of each joint's frame for every frame."""
+    T = len(joints)
+    rots = np.tile(np.eye(3), (T, NUM_JOINTS, 1, 1))
+    for t in range(T):
+        for j in range(NUM_JOINTS):
+            kids = _CHILDREN[j]
+            parent_r = rots[t, PARENTS[j]] if PARENTS[j] >= 0 else np.eye(3)
+            if not kids:
+                rots[t, j] = parent_r
+            elif len(kids) == 1:
+                k = kids[0]
+                rest = parent_r @ offsets[k]
+                rots[t, j] = _swing(rest, joints[t, k] - joints[t, j]) @ parent_r
+            else:
+                rest = offsets[list(kids)]
+                posed = joints[t, list(kids)] - joints[t, j]
+                rots[t, j] = _kabsch(rest, posed)
+    return rots
+
+
+def to_bvh(sequence: SkeletonSequence) -> str:
+    """BVH text of the sequence (centimetres, ZXY Euler degrees, frame time 1/fps)."""
+    joints = sequence.joints.astype(np.float64)
+    offsets = _rest_offsets(joints)
+    rots = _world_rotations(joints, offsets)
+    lines = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        pad = "  " * depth
+        kind = "ROOT" if PARENTS[j] < 0 else "JOINT"
+        lines.append(f"{pad}{kind} {JOINT_NAMES[j]}")
+        lines.append(f"{pad}{{")
+        off = offsets[j] * _BVH_SCALE
+        lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
+        if PARENTS[j] < 0:
+            lines.append(f"{pad}  CHANNELS 6 Xposition Yposition Zposition "
+                         "Zrotation Xrotation Yrotation")
+        else:
+            lines.append(f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation")
+        if _CHILDREN[j]:
+            for k in _CHILDREN[j]:
+                emit(k, depth + 1)
+        else:
+            lines.append(f"{pad}  End Site")
+            lines.append(f"{pad}  {{")
+            lines.append(f"{pad}    OFFSET 0.000000 0.000000 0.000000")
+            lines.append(f"{pad}  }}")
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    lines.append("MOTION")
+    lines.append(f"Frames: {len(joints)}")
+    lines.append(f"Frame Time: {1.0 / sequence.fps:.8f}")
+    order = _bvh_order()
+    for t in range(len(joints)):
+        values = list(joints[t, 0] * _BVH_SCALE)
+        for j in order:
+            parent_r = rots[t, PARENTS[j]] if PARENTS[j] >= 0 else np.eye(3)
+            values.extend(_euler_zxy(parent_r.T @ rots[t, j]))
+        lines.append(" ".join(f"{v:.6f}" for v in values))
+    return "\n".join(lines) + "\n"
+
+
+def _bvh_order() -> list[int]:
+    """Joints in the depth-first order their channels appear in the file."""
+    order: list[int] = []
+
+    def walk(j: int) -> None:
+        order.append(j)
+        for k in _CHILDREN[j]:
+            walk(k)
+
+    walk(0)
+    return order
+
+
+def read_bvh(path: str | os.PathLike) -> SkeletonSequence:
+    """Parse a BVH written by :func:`to_bvh` and run its forward kinematics -> (T,15,3) metres."""
+    text = Path(path).read_text(encoding="utf-8").split()
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[np.ndarray] = []
+    stack: list[int] = []
+    i = 0
+    in_end = False
+    while text[i] != "MOTION":
+        tok = text[i]
+        if tok in ("ROOT", "JOINT"):
+            names.append(text[i + 1])
+            parents.append(stack[-1] if stack else -1)
+            i += 2
+            continue
+        if tok == "End":
+            in_end = True
+            i += 2
+            continue
+        if tok == "{":
+            if not in_end:
+                stack.append(len(names) - 1)
+        elif tok == "}":
+            if in_end:
+                in_end = False
+            else:
+                stack.pop()
+        elif tok == "OFFSET":
+            if not in_end:
+                offsets.append(np.array([float(x) for x in text[i + 1:i + 4]]) / _BVH_SCALE)
+            i += 4
+            continue
+        elif tok == "CHANNELS":
+            i += 2 + int(text[i + 1])
+            continue
+        i += 1
+    n_frames = int(text[i + 2])
+    fps = 1.0 / float(text[i + 5])
+    values = np.array([float(x) for x in text[i + 6:]]).reshape(n_frames, -1)
+    index = {n: k for k, n in enumerate(names)}
+    joints = np.zeros((n_frames, len(names), 3))
+    for t in range(n_frames):
+        world_r: dict[int, np.ndarray] = {}
+        col = 3
+        for k in range(len(names)):  # names are in file (depth-first) order
+            local = _rot_zxy(values[t, col:col + 3])
+            col += 3
+            if parents[k] < 0:
+                joints[t, k] = values[t, :3] / _BVH_SCALE
+                world_r[k] = local
+            else:
+                p = parents[k]
+                joints[t, k] = joints[t, p] + world_r[p] @ offsets[k]
+                world_r[k] = world_r[p] @ local
+    ordered = joints[:, [index[n] for n in JOINT_NAMES]]
+    return SkeletonSequence(joints=ordered.astype(np.float32), fps=fps)
