@@ -1,0 +1,463 @@
+"""A2B: network shapes, inference arithmetic (delay, chunking), masked loss, learning,
+determinism, the checkpoint file and its failure modes, the piece split and data adapters."""
+
+from __future__ import annotations
+
+import sys
+import types
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from models.a2b import (
+    CHECKPOINT_KIND,
+    FORMAT_VERSION,
+    A2BConfig,
+    A2BModel,
+    A2BNet,
+    a2b_bench,
+    load_checkpoint,
+    make_manifest,
+    save_checkpoint,
+)
+from models.a2b_train import (
+    TrainConfig,
+    TrainingSequence,
+    masked_mse,
+    sequences_from_folder,
+    sequences_from_kao_su,
+    split_by_piece,
+    train_a2b,
+    train_step,
+)
+from models.errors import AudioError, CheckpointError, DatasetError
+from models.features import HOP, SAMPLE_RATE
+from models.skeleton import RIGHT_WRIST, SkeletonSequence
+
+SMALL = A2BConfig(hidden=16, n_pca=8)
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Small networks run fastest, and most repeatably, on one thread of a shared machine."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+class PassThrough(nn.Module):
+    """A 'network' whose output is its input's first ``k`` values: exposes index arithmetic."""
+
+    def __init__(self, k: int) -> None:
+        super().__init__()
+        self.k = k
+
+    def forward(self, x, state=None):
+        return x[..., : self.k], state
+
+
+def identity_model(delay: int, root=(0.0, 0.0, 0.0)) -> A2BModel:
+    """Identity statistics and PCA (28 components = the first 28 keypoint values)."""
+    model = A2BModel.untrained(A2BConfig(n_pca=28, delay=delay))
+    return replace(model, net=PassThrough(28), root=np.asarray(root, np.float32))
+
+
+def random_features(frames: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).standard_normal((frames, 28)).astype(np.float32)
+
+
+def synthetic_sequence(piece: str, seed: int, frames: int = 600) -> TrainingSequence:
+    """Audio-driven motion with a known law: the right wrist's x follows a smoothed feature 0
+    (causal exponential average, 10 cm per unit), the elbow half as much; the rest is still."""
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal((frames + 8, 28))
+    kernel = np.ones(9) / 9
+    feats = 3.0 * np.stack([np.convolve(noise[:, j], kernel, mode="valid") for j in range(28)], 1)
+    drive = np.zeros(frames)
+    for t in range(frames):
+        drive[t] = 0.8 * drive[t - 1] + 0.2 * feats[t, 0] if t else feats[0, 0]
+    base = np.random.default_rng(99).uniform(-0.5, 0.5, (15, 3))
+    base[0] = (0.0, 0.0, 1.0)
+    joints = np.repeat(base[None], frames, axis=0)
+    joints[:, RIGHT_WRIST, 0] += 0.10 * drive
+    joints[:, RIGHT_WRIST - 1, 0] += 0.05 * drive
+    return TrainingSequence(features=feats.astype(np.float32), joints=joints.astype(np.float32),
+                            piece=piece, name=f"{piece}-{seed}")
+
+
+LEARN_CONFIG = TrainConfig(net=A2BConfig(hidden=32, delay=3, tbptt=100), batch_size=8,
+                           batches_per_epoch=3, max_epochs=20, learning_rate=1e-2)
+
+
+# --------------------------------------------------------------------------- network, inference
+
+
+def test_net_shapes_and_state():
+    net = A2BNet(SMALL)
+    out, (h, c) = net(torch.zeros(3, 11, 28))
+    assert out.shape == (3, 11, 8)
+    assert h.shape == c.shape == (1, 3, 16)
+
+
+@pytest.mark.parametrize("frames", [1, 2, 6, 7, 3_999])
+def test_predict_any_length_gives_one_pose_per_frame(frames):
+    model = A2BModel.untrained(SMALL)
+    joints = model.predict(random_features(frames))
+    assert joints.shape == (frames, 15, 3)
+    assert joints.dtype == np.float32
+    assert np.all(np.isfinite(joints))
+
+
+def test_chunked_inference_equals_one_shot():
+    model = A2BModel.untrained(A2BConfig(hidden=24, n_pca=10), seed=3)
+    feats = random_features(2_345, seed=1)
+    one_shot = model.predict(feats, chunk_frames=100_000)
+    short = feats[:300]
+    np.testing.assert_allclose(model.predict(short, chunk_frames=1),
+                               model.predict(short, chunk_frames=100_000), atol=2e-6)
+    for chunk in (7, 500, 2_000):
+        np.testing.assert_allclose(model.predict(feats, chunk_frames=chunk), one_shot, atol=2e-6)
+
+
+def test_delay_reads_pose_t_from_output_t_plus_d():
+    frames, delay = 20, 6
+    ramp = np.repeat(np.arange(frames, dtype=np.float32)[:, None], 28, axis=1)  # row t holds t
+    flat = identity_model(delay).predict(ramp, root_centred=True).reshape(frames, 45)
+    # pose t comes from input t + d; the last d poses read the repeated last frame (T - 1)
+    expected = np.minimum(np.arange(frames) + delay, frames - 1).astype(np.float32)
+    np.testing.assert_array_equal(flat[:, :28], np.repeat(expected[:, None], 28, axis=1))
+    np.testing.assert_array_equal(flat[:, 28:], 0.0)
+
+
+def test_zero_delay_is_frame_aligned_and_root_is_added():
+    ramp = np.repeat(np.arange(5, dtype=np.float32)[:, None], 28, axis=1)
+    model = identity_model(0, root=(1.0, -2.0, 0.5))
+    world = model.predict(ramp)
+    centred = model.predict(ramp, root_centred=True)
+    np.testing.assert_array_equal(centred.reshape(5, 45)[:, 0], np.arange(5))
+    np.testing.assert_allclose(world - centred, np.broadcast_to([1.0, -2.0, 0.5], world.shape))
+
+
+def test_dropout_is_off_at_inference():
+    model = A2BModel.untrained(A2BConfig(hidden=16, n_pca=8, dropout=0.5))
+    model.net.train()
+    feats = random_features(50)
+    first, second = model.predict(feats), model.predict(feats)
+    np.testing.assert_array_equal(first, second)
+    assert model.net.training  # predict restores the caller's mode
+
+
+@pytest.mark.parametrize("bad", [np.zeros((0, 28)), np.zeros((10, 27)), np.zeros(28),
+                                 np.full((4, 28), np.nan)])
+def test_predict_rejects_bad_features(bad):
+    with pytest.raises(AudioError):
+        A2BModel.untrained(SMALL).predict(bad)
+
+
+def test_bench_reports_both_timings():
+    result = a2b_bench(frames=300, repeats=2)
+    assert result["frames"] == 300
+    assert result["a2b_s"] > 0 and result["bare_lstm_s"] > 0
+    assert result["ratio"] > 0 and result["threads"] == 1
+
+
+@pytest.mark.slow
+def test_three_minutes_infer_fast_and_close_to_bare_lstm():
+    result = a2b_bench(frames=5_400, repeats=9)
+    assert result["a2b_s"] < 0.5
+    assert result["ratio"] < 1.5
+
+
+# --------------------------------------------------------------------------- loss and training
+
+
+def test_masked_mse_hand_case_and_padding_is_ignored():
+    pred = torch.zeros(1, 5, 2)
+    target = torch.ones(1, 5, 2)
+    mask = torch.tensor([[0.0, 1.0, 1.0, 1.0, 0.0]])
+    assert float(masked_mse(pred, target, mask)) == pytest.approx(1.0)
+    target[0, 0] = 100.0
+    target[0, 4] = float("nan")
+    assert float(masked_mse(pred, target, mask)) == pytest.approx(1.0)
+    target[0, 2] = 3.0  # an unmasked frame does count: (1 + 9 + 1) * 2 / 6
+    assert float(masked_mse(pred, target, mask)) == pytest.approx(11.0 / 3.0)
+
+
+def test_train_step_ignores_padded_targets():
+    x = torch.randn(2, 30, 28, generator=torch.Generator().manual_seed(0))
+    y = torch.randn(2, 30, 8, generator=torch.Generator().manual_seed(1))
+    mask = torch.ones(2, 30)
+    mask[:, :3] = 0.0  # the first d steps
+    mask[1, 20:] = 0.0  # padding
+    y_other = y.clone()
+    y_other[:, :3] = 50.0
+    y_other[1, 20:] = -50.0
+    results = []
+    for targets in (y, y_other):
+        torch.manual_seed(0)
+        net = A2BNet(replace(SMALL, dropout=0.0))
+        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+        loss = train_step(net, opt, x, targets, mask, tbptt=8, max_grad_norm=1.0)
+        results.append((loss, [p.detach().clone() for p in net.parameters()]))
+    assert results[0][0] == pytest.approx(results[1][0], rel=1e-6)
+    for a, b in zip(results[0][1], results[1][1]):
+        torch.testing.assert_close(a, b)
+
+
+def test_training_learns_audio_driven_wrist():
+    train = [synthetic_sequence("a", 1), synthetic_sequence("a", 2),
+             synthetic_sequence("b", 3), synthetic_sequence("b", 4)]
+    val = [synthetic_sequence("c", 5)]
+    model, history = train_a2b(train, val, LEARN_CONFIG, progress=False)
+    assert history.n_pca >= 1
+    assert history.best_val_loss < 0.35 * history.baseline_val_loss
+    assert min(history.val_loss) == history.best_val_loss
+    truth = val[0].joints[:, RIGHT_WRIST, 0]
+    pred = model.predict(val[0].features)[:, RIGHT_WRIST, 0]
+    assert np.corrcoef(truth[10:], pred[10:])[0, 1] > 0.8
+    # world frame of the training motion: the still hip sits where it was
+    np.testing.assert_allclose(model.predict(val[0].features)[:, 0], [[0.0, 0.0, 1.0]] * 600,
+                               atol=1e-5)
+
+
+def test_early_stopping_keeps_the_best_epoch():
+    train = [synthetic_sequence("a", 1, frames=200), synthetic_sequence("b", 2, frames=200)]
+    val = [synthetic_sequence("c", 3, frames=200)]
+    config = replace(LEARN_CONFIG, learning_rate=0.3, max_epochs=30, patience=2)
+    model, history = train_a2b(train, val, config, progress=False)
+    assert history.stopped_early  # the large step makes the validation loss wander
+    assert history.best_epoch == int(np.argmin(history.val_loss))
+    assert len(history.val_loss) == history.best_epoch + 1 + config.patience < 30
+    from models.a2b_train import _align, evaluate_loss
+
+    data = [_align(s, model.feature_stats, model.normalizer, model.pca, model.config.delay)
+            for s in val]
+    assert evaluate_loss(model.net, data) == pytest.approx(history.best_val_loss, rel=1e-6)
+
+
+def test_training_is_bit_identical_for_the_same_seed():
+    train = [synthetic_sequence("a", 1, frames=300), synthetic_sequence("b", 2, frames=300)]
+    val = [synthetic_sequence("c", 3, frames=150)]
+    config = replace(LEARN_CONFIG, max_epochs=2)
+    first, _ = train_a2b(train, val, config, progress=False)
+    second, _ = train_a2b(train, val, config, progress=False)
+    other, _ = train_a2b(train, val, replace(config, seed=1), progress=False)
+    a, b, c = (m.net.state_dict() for m in (first, second, other))
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_training_refuses_a_piece_in_both_splits():
+    seq = synthetic_sequence("a", 1, frames=50)
+    with pytest.raises(DatasetError, match="leak"):
+        train_a2b([seq], [synthetic_sequence("a", 2, frames=50)], LEARN_CONFIG, progress=False)
+    with pytest.raises(DatasetError):
+        train_a2b([seq], [], LEARN_CONFIG, progress=False)
+
+
+def test_statistics_come_from_the_training_split_only():
+    train = [synthetic_sequence("a", 1, frames=100)]
+    val_seq = synthetic_sequence("b", 2, frames=100)
+    val = [replace(val_seq, features=val_seq.features + 1_000.0)]
+    model, _ = train_a2b(train, val, replace(LEARN_CONFIG, max_epochs=1), progress=False)
+    np.testing.assert_allclose(model.feature_stats.mean, train[0].features.mean(0), atol=1e-4)
+
+
+# --------------------------------------------------------------------------- checkpoint
+
+
+def test_checkpoint_round_trip(tmp_path):
+    model = A2BModel.untrained(SMALL, seed=5)
+    model = replace(model, root=np.array([0.1, 0.2, 0.9], np.float32))
+    manifest = make_manifest(data=["performer:demo"], command="violinist train a2b",
+                             metrics={"val_loss": 0.25}, seed=5)
+    path = save_checkpoint(model, tmp_path / "a2b.pt", manifest)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a2b.pt"]  # one file, no leftovers
+    loaded, got = load_checkpoint(path)
+    feats = random_features(123)
+    np.testing.assert_array_equal(loaded.predict(feats), model.predict(feats))
+    assert loaded.config == model.config
+    np.testing.assert_array_equal(loaded.root, model.root)
+    assert got["format_version"] == FORMAT_VERSION
+    assert got["metrics"] == {"val_loss": 0.25}
+    assert got["seed"] == 5 and got["command"] == "violinist train a2b"
+    assert {"project_version", "data", "created"} <= set(got)
+
+
+def test_checkpoint_refuses_non_json_manifest(tmp_path):
+    with pytest.raises(CheckpointError):
+        save_checkpoint(A2BModel.untrained(SMALL), tmp_path / "a.pt", {"data": object()})
+
+
+def _payload(tmp_path) -> dict:
+    path = save_checkpoint(A2BModel.untrained(SMALL), tmp_path / "good.pt", make_manifest())
+    return torch.load(path, weights_only=True)
+
+
+def _write_bad(tmp_path, case: str) -> Path:
+    path = tmp_path / f"{case}.pt"
+    if case == "other-version":
+        torch.save({**_payload(tmp_path), "format_version": FORMAT_VERSION + 1}, path)
+    elif case == "truncated":
+        good = save_checkpoint(A2BModel.untrained(SMALL), tmp_path / "t.pt", make_manifest())
+        data = good.read_bytes()
+        path.write_bytes(data[: len(data) // 2])
+    elif case == "corrupt":
+        path.write_bytes(b"PK\x03\x04" + bytes(np.random.default_rng(0).integers(0, 256, 4096,
+                                                                                 dtype=np.uint8)))
+    elif case == "text":
+        path.write_text("not a checkpoint\n")
+    elif case == "npz":
+        with path.open("wb") as fh:
+            np.savez(fh, a=np.zeros(3))
+    elif case == "empty":
+        path.write_bytes(b"")
+    elif case == "plain-tensor":
+        torch.save(torch.zeros(3), path)
+    elif case == "no-kind":
+        torch.save({"state_dict": {}}, path)
+    elif case == "ddpg":
+        torch.save({"kind": "violinist-ddpg", "format_version": 1,
+                    "actor": {"w": torch.zeros(2)}, "critic": {"w": torch.zeros(2)}}, path)
+    elif case == "ddpg-no-kind":
+        torch.save({"actor": {"w": torch.zeros(2)}, "critic": {"w": torch.zeros(2)}}, path)
+    elif case == "missing-weights":
+        payload = _payload(tmp_path)
+        payload["state_dict"].pop("decoder.weight")
+        torch.save(payload, path)
+    elif case == "wrong-pca-shape":
+        payload = _payload(tmp_path)
+        payload["pca"]["components"] = torch.zeros(3, 45)
+        torch.save(payload, path)
+    elif case == "pickled-object":
+        torch.save({"kind": CHECKPOINT_KIND, "obj": Path("x")}, path)
+    else:  # pragma: no cover
+        raise AssertionError(case)
+    return path
+
+
+@pytest.mark.parametrize("case, message", [
+    ("other-version", "format version"),
+    ("truncated", "corrupt or truncated"),
+    ("corrupt", "corrupt or truncated"),
+    ("text", "not a checkpoint"),
+    ("npz", "not a checkpoint"),
+    ("empty", "not a checkpoint"),
+    ("plain-tensor", "not an A2B checkpoint"),
+    ("no-kind", "not an A2B checkpoint"),
+    ("ddpg", "DDPG checkpoint"),
+    ("ddpg-no-kind", "DDPG checkpoint"),
+    ("missing-weights", "damaged"),
+    ("wrong-pca-shape", "damaged"),
+    ("pickled-object", "not an A2B checkpoint"),
+])
+def test_bad_checkpoints_raise_one_line(tmp_path, case, message):
+    path = _write_bad(tmp_path, case)
+    with pytest.raises(CheckpointError, match=message) as info:
+        load_checkpoint(path)
+    assert "\n" not in str(info.value)
+
+
+def test_missing_checkpoint_and_folder(tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "absent.pt")
+    with pytest.raises(CheckpointError, match="not a file"):
+        load_checkpoint(tmp_path)
+
+
+# --------------------------------------------------------------------------- split, adapters
+
+
+def test_split_by_piece_never_leaks():
+    rng = np.random.default_rng(0)
+    pieces = [f"p{i}" for i in range(6)]
+    seqs = []
+    for i in range(30):
+        n = int(rng.integers(5, 40))
+        seqs.append(TrainingSequence(np.zeros((n, 28), np.float32), np.zeros((n, 15, 3)),
+                                     piece=pieces[i % 6], name=f"s{i}"))
+    for seed in range(20):
+        train, val = split_by_piece(seqs, seed=seed)
+        train_pieces, val_pieces = {s.piece for s in train}, {s.piece for s in val}
+        assert train_pieces and val_pieces
+        assert not train_pieces & val_pieces
+        assert len(train) + len(val) == len(seqs)
+        assert sum(map(len, val)) >= 0.2 * sum(map(len, seqs))
+    train, val = split_by_piece(seqs, val_pieces=["p2"])
+    assert {s.piece for s in val} == {"p2"} and len(val) == 5
+
+
+def test_split_by_piece_bad_input():
+    one = [TrainingSequence(np.zeros((3, 28)), np.zeros((3, 15, 3)), "p", "a")]
+    with pytest.raises(DatasetError):
+        split_by_piece(one)
+    two = one + [TrainingSequence(np.zeros((3, 28)), np.zeros((3, 15, 3)), "q", "b")]
+    with pytest.raises(DatasetError):
+        split_by_piece(two, val_pieces=["nope"])
+    with pytest.raises(DatasetError):
+        split_by_piece(two, val_pieces=["p", "q"])
+
+
+def test_training_sequence_validates():
+    with pytest.raises(DatasetError, match="frames"):
+        TrainingSequence(np.zeros((4, 28)), np.zeros((5, 15, 3)), "p", "a")
+    with pytest.raises(DatasetError):
+        TrainingSequence(np.zeros((4, 27)), np.zeros((4, 15, 3)), "p", "a")
+    with pytest.raises(DatasetError):
+        TrainingSequence(np.zeros((4, 28)), np.zeros((4, 15, 3)), "", "a")
+
+
+def test_kao_su_adapter_cuts_padding_and_unflattens_row_major():
+    n, t = 2, 10
+    aud = np.arange(n * t * 28, dtype=np.float32).reshape(n, t, 28)
+    keypoints = np.arange(n * t * 45, dtype=np.float32).reshape(n, t, 45)
+    seqs = sequences_from_kao_su({"aud": aud, "keypoints": keypoints, "seq_len": [7, 10]},
+                                 pieces=["x", "y"], metres_per_unit=0.001)
+    assert [len(s) for s in seqs] == [7, 10]
+    assert [s.piece for s in seqs] == ["x", "y"]
+    np.testing.assert_array_equal(seqs[0].features, aud[0, :7])
+    # joint j, axis c of frame t is keypoints[t, 3 * j + c]
+    assert seqs[1].joints[4, 13, 2] == pytest.approx(keypoints[1, 4, 3 * 13 + 2] * 0.001)
+    with pytest.raises(DatasetError):
+        sequences_from_kao_su({"aud": aud, "keypoints": keypoints, "seq_len": [11, 3]})
+    with pytest.raises(DatasetError):
+        sequences_from_kao_su({"aud": aud, "keypoints": keypoints[:, :, :44], "seq_len": [1, 1]})
+    with pytest.raises(DatasetError):
+        sequences_from_kao_su({"aud": aud, "seq_len": [1, 1]})
+
+
+def test_sequences_from_folder_cuts_to_common_length_and_caches(tmp_path, monkeypatch):
+    import soundfile as sf
+
+    seconds = 2.0
+    t = np.arange(int(seconds * SAMPLE_RATE)) / SAMPLE_RATE
+    audio_path = tmp_path / "take.wav"
+    sf.write(audio_path, 0.3 * np.sin(2 * np.pi * 440.0 * t), SAMPLE_RATE)
+    audio_frames = int(seconds * SAMPLE_RATE) // HOP  # 60
+    motion = SkeletonSequence(joints=np.zeros((64, 15, 3), np.float32))
+
+    entry = types.SimpleNamespace(name="take", piece="bwv0", audio_path=audio_path,
+                                  load_motion=lambda: motion)
+    fake = types.ModuleType("models.datasets")
+    fake.load_dataset = lambda folder: [entry]
+    monkeypatch.setitem(sys.modules, "models.datasets", fake)
+
+    cache = tmp_path / "cache"
+    seqs = sequences_from_folder(tmp_path, cache_dir=cache)
+    assert len(seqs) == 1 and len(seqs[0]) == min(audio_frames, 64) == 60
+    assert seqs[0].piece == "bwv0" and seqs[0].name == "take"
+    cached = list(cache.glob("take.*.features.npy"))
+    assert len(cached) == 1
+    np.save(cached[0], np.ones((60, 28), np.float32))  # a cache hit is read back, not recomputed
+    again = sequences_from_folder(tmp_path, cache_dir=cache)
+    np.testing.assert_array_equal(again[0].features, 1.0)
+
+    fake.load_dataset = lambda folder: []
+    with pytest.raises(DatasetError):
+        sequences_from_folder(tmp_path)
