@@ -6,12 +6,21 @@ energy = 14 values, plus their deltas = 28. Feature frame ``t`` describes the au
 
 Frame count: ``num_frames(n_samples) = n_samples // HOP`` — one frame per whole 1/30 s of audio
 (3 minutes -> 5,400 frames). Audio shorter than one hop is an error.
+
+The values follow Kao & Su's extraction: columns 0-12 are ``librosa.feature.mfcc(y, sr=44100,
+n_fft=4096, hop_length=1470, n_mfcc=13)``, column 13 is the log of
+``librosa.feature.rms(y, frame_length=4096, hop_length=1470)`` (plain, unwindowed frames), and
+columns 14-27 are ``librosa.feature.delta`` of those 14 (width 9), all on frames centred at
+``t * HOP`` with zero padding at the ends. The spectrum is computed in float32 chunks of
+``_CHUNK_FRAMES`` frames, so memory stays bounded on long recordings and chunking changes no
+value (the 80 dB floor of the log-mel spectrum is taken against the whole signal's peak).
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +39,14 @@ FEATURE_DIM = 2 * (N_MFCC + 1)
 FPS = SAMPLE_RATE / HOP
 SILENCE_PEAK = 1e-4
 """A signal whose absolute peak stays below this is 'all silence'."""
-_CHUNK_FRAMES = 3_600
-"""Frames per feature chunk (2 minutes): bounds memory on long recordings."""
+_CHUNK_FRAMES = 256
+"""Frames per spectrum chunk (about 8.5 s; 4 MiB of frames): bounds memory on long recordings
+and keeps the working set in cache."""
 _DECODE_BLOCK = 1 << 18
 """Samples per decoded block when streaming from soundfile."""
 
 _LOG_FLOOR = 1e-8
+"""Added to the RMS before the log: a silent frame gives log(1e-8) = -18.4, never -inf."""
 
 
 def num_frames(n_samples: int) -> int:
@@ -114,47 +125,97 @@ def check_signal(audio: np.ndarray) -> np.ndarray:
         raise AudioError(
             f"audio is {audio.size / SAMPLE_RATE * 1000:.1f} ms long, shorter than one frame "
             f"({HOP / SAMPLE_RATE * 1000:.1f} ms)")
-    if not np.all(np.isfinite(audio)):
+    # max/min propagate NaN and inf: two passes, no temporary the size of the signal.
+    highest, lowest = float(audio.max()), float(audio.min())
+    if not (np.isfinite(highest) and np.isfinite(lowest)):
         raise AudioError("audio contains NaN or inf samples")
-    if float(np.max(np.abs(audio))) < SILENCE_PEAK:
+    if max(highest, -lowest) < SILENCE_PEAK:
         raise AudioError("audio is all silence: nothing to play")
     return audio
 
 
-def _base_features(audio: np.ndarray, n_out: int) -> np.ndarray:
-    """13 MFCC + log RMS for ``n_out`` frames, chunk by chunk: -> (n_out, 14) float32.
+@lru_cache(maxsize=1)
+def _mel_filters() -> "scipy.sparse.csr_array":  # noqa: F821 - imported lazily
+    """librosa's Slaney mel filter bank as a sparse (N_MELS, N_FFT // 2 + 1) float32 matrix.
 
-    Each chunk is cut with N_FFT/2 samples of context either side (zeros past the signal's
-    ends, as librosa's ``center=True`` pads), so chunking changes no value.
+    Each triangular filter spans a few bins (under 2 % of the matrix is non-zero), so the
+    sparse product is several times cheaper than a dense BLAS matmul and, being
+    single-threaded, does not stall when the CPU cores are shared.
     """
     import librosa
+    import scipy.sparse
+
+    mel = librosa.filters.mel(sr=SAMPLE_RATE, n_fft=N_FFT, n_mels=N_MELS, dtype=np.float32)
+    return scipy.sparse.csr_array(mel)
+
+
+@lru_cache(maxsize=1)
+def _hann_window() -> np.ndarray:
+    """Periodic Hann window of N_FFT samples (librosa's default): (N_FFT,) float32."""
+    window = np.hanning(N_FFT + 1)[:-1].astype(np.float32)
+    window.setflags(write=False)
+    return window
+
+
+def _mel_power_and_rms(audio: np.ndarray, n_out: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mel power (n_out, N_MELS) and RMS (n_out,) of ``audio``, float32, chunk by chunk.
+
+    Frame ``t`` is centred on sample ``t * HOP``; each chunk is cut with N_FFT/2 samples of
+    context either side (zeros past the signal's ends, as librosa's ``center=True`` pads), so
+    chunking changes no value. Per chunk, memory is one (_CHUNK_FRAMES, N_FFT) frame buffer
+    and its spectrum; the outputs grow with the number of frames only.
+    """
+    import scipy.fft
 
     half = N_FFT // 2
-    mel_basis = librosa.filters.mel(sr=SAMPLE_RATE, n_fft=N_FFT, n_mels=N_MELS)
-    window = np.hanning(N_FFT + 1)[:-1].astype(np.float32)  # periodic Hann, librosa's default
-    out = np.empty((n_out, N_MFCC + 1), dtype=np.float32)
+    window = _hann_window()
+    mel_filters = _mel_filters()
+    mel = np.empty((n_out, N_MELS), dtype=np.float32)
+    rms = np.empty(n_out, dtype=np.float32)
+    frames_buf = np.empty((min(_CHUNK_FRAMES, n_out), N_FFT), dtype=np.float32)
     for start in range(0, n_out, _CHUNK_FRAMES):
         stop = min(start + _CHUNK_FRAMES, n_out)
         lo, hi = start * HOP - half, (stop - 1) * HOP + half
-        seg = audio[max(lo, 0):min(hi, audio.size)]
-        seg = np.pad(seg, (max(0, -lo), max(0, hi - audio.size)))
+        if lo >= 0 and hi <= audio.size:
+            seg = audio[lo:hi]  # a view: no copy away from the ends
+        else:
+            seg = np.pad(audio[max(lo, 0):min(hi, audio.size)],
+                         (max(0, -lo), max(0, hi - audio.size)))
         frames = np.lib.stride_tricks.sliding_window_view(seg, N_FFT)[::HOP][: stop - start]
-        spec = np.abs(np.fft.rfft(frames * window, axis=1)).astype(np.float32) ** 2  # (t, bins)
-        mel = spec @ mel_basis.T
-        mfcc = librosa.feature.mfcc(S=librosa.power_to_db(mel.T), n_mfcc=N_MFCC).T
-        # RMS from the spectrum, as librosa.feature.rms(S=...) computes it.
-        spec[:, 0] *= 0.5
-        spec[:, -1] *= 0.5
-        rms = np.sqrt(2.0 * spec.sum(axis=1) / N_FFT**2)
-        out[start:stop, :N_MFCC] = mfcc
-        out[start:stop, N_MFCC] = np.log(rms + _LOG_FLOOR)
+        # RMS of the raw (unwindowed) frame, as librosa.feature.rms(y=...) computes it.
+        rms[start:stop] = np.sqrt(np.einsum("ij,ij->i", frames, frames) / N_FFT)
+        windowed = frames_buf[: stop - start]
+        np.multiply(frames, window, out=windowed)
+        spec = scipy.fft.rfft(windowed, axis=1, overwrite_x=True)  # complex64 (t, bins)
+        power = np.square(spec.real)
+        power += np.square(spec.imag)
+        mel[start:stop] = (mel_filters @ power.T).T
+    return mel, rms
+
+
+def _base_features(audio: np.ndarray, n_out: int) -> np.ndarray:
+    """13 MFCC + log RMS for ``n_out`` frames: -> (n_out, 14) float32.
+
+    The MFCCs are librosa's (``power_to_db`` with ``top_db=80`` against the whole signal's
+    peak, then an orthonormal DCT-II), so columns 0-12 equal ``librosa.feature.mfcc``'s frames.
+    """
+    import librosa
+    import scipy.fft
+
+    mel, rms = _mel_power_and_rms(audio, n_out)
+    log_mel = librosa.power_to_db(mel)  # global top_db clip: independent of chunking
+    out = np.empty((n_out, N_MFCC + 1), dtype=np.float32)
+    out[:, :N_MFCC] = scipy.fft.dct(log_mel, type=2, norm="ortho", axis=1)[:, :N_MFCC]
+    out[:, N_MFCC] = np.log(rms + _LOG_FLOOR)
     return out
 
 
 def compute_features(audio: np.ndarray) -> np.ndarray:
     """Mono 44.1 kHz signal (n,) -> features (n // HOP, 28) float32, all finite.
 
-    Columns 0-12 MFCC, 13 log RMS, 14-27 their deltas (librosa.feature.delta, width 9).
+    Columns 0-12 MFCC, 13 log RMS, 14-27 their deltas (librosa.feature.delta, width 9; a
+    shorter odd width for fewer than 9 frames, zeros below 3). Raises AudioError for audio that
+    is not mono, shorter than one frame, silent, or not finite.
     """
     import librosa
 
@@ -204,4 +265,73 @@ class FeatureStats:
 
     @classmethod
     def from_dict(cls, data: dict) -> "FeatureStats":
-        return cls(mean=np.asarray(data["mean"], np.float32), std=np.asarray(data["std"], np.float32))
+        return cls(mean=np.asarray(data["mean"], np.float32),
+                   std=np.asarray(data["std"], np.float32))
+
+
+_BENCH_NOTE_SECONDS = 0.25
+"""Length of each note of the benchmark's synthetic violin line."""
+_BENCH_HARMONICS = 8
+_BENCH_VIBRATO_HZ = 5.5
+_BENCH_VIBRATO_DEPTH = 0.004
+"""Relative frequency swing of the vibrato (about 7 cents)."""
+
+
+def _bench_signal(seconds: float, seed: int) -> np.ndarray:
+    """A violin-like line: random notes G3-E6, 8 harmonics, vibrato, bow noise -> (n,) float32."""
+    rng = np.random.default_rng(seed)
+    n = int(round(seconds * SAMPLE_RATE))
+    per_note = int(_BENCH_NOTE_SECONDS * SAMPLE_RATE)
+    pitches = rng.integers(55, 89, size=n // per_note + 1)
+    freq = np.repeat(440.0 * 2.0 ** ((pitches - 69) / 12.0), per_note)[:n]
+    t = np.arange(n) / SAMPLE_RATE
+    freq *= 1.0 + _BENCH_VIBRATO_DEPTH * np.sin(2 * np.pi * _BENCH_VIBRATO_HZ * t)
+    phase = np.cumsum(2 * np.pi * freq / SAMPLE_RATE)
+    tone = sum(np.sin(k * phase) / k for k in range(1, _BENCH_HARMONICS + 1))
+    envelope = np.minimum(1.0, (np.arange(n) % per_note) / (0.02 * SAMPLE_RATE))
+    signal = 0.2 * envelope * tone + 0.01 * rng.standard_normal(n)
+    return signal.astype(np.float32)
+
+
+def features_bench(seconds: float = 180.0, *, repeats: int = 5, seed: int = 0) -> dict[str, float]:
+    """Time decoding and features on ``seconds`` of synthetic violin, beside the bare librosa MFCC.
+
+    The signal is written to a temporary 44.1 kHz stereo 16-bit wav. Each timing is the median of
+    ``repeats`` warm runs (one untimed run first), interleaved so machine noise hits all three
+    alike. Returns seconds per call: ``decode_s`` (:func:`load_audio`), ``features_s``
+    (:func:`compute_features`), ``librosa_mfcc_s`` (``librosa.feature.mfcc`` with the same
+    n_fft and hop), their ratio ``features_vs_librosa``, and ``seconds``, ``frames``, ``repeats``.
+    """
+    import tempfile
+    import time
+
+    import librosa
+    import soundfile as sf
+
+    if seconds * SAMPLE_RATE < HOP or repeats < 1:
+        raise AudioError(f"benchmark needs >= 1 frame of audio and >= 1 repeat, got "
+                         f"{seconds} s x {repeats}")
+    signal = _bench_signal(seconds, seed)
+
+    def bare_mfcc() -> np.ndarray:
+        return librosa.feature.mfcc(y=signal, sr=SAMPLE_RATE, n_fft=N_FFT, hop_length=HOP,
+                                    n_mfcc=N_MFCC)
+
+    with tempfile.TemporaryDirectory() as folder:
+        wav = Path(folder) / "bench.wav"
+        sf.write(wav, np.stack([signal, signal], axis=1), SAMPLE_RATE, subtype="PCM_16")
+        runs = {"decode_s": lambda: load_audio(wav), "features_s": lambda: compute_features(signal),
+                "librosa_mfcc_s": bare_mfcc}
+        times: dict[str, list[float]] = {key: [] for key in runs}
+        for run in runs.values():
+            run()  # warm: imports, numba compilation, caches
+        for _ in range(repeats):
+            for key, run in runs.items():
+                start = time.perf_counter()
+                run()
+                times[key].append(time.perf_counter() - start)
+    result = {key: float(np.median(values)) for key, values in times.items()}
+    result["features_vs_librosa"] = result["features_s"] / result["librosa_mfcc_s"]
+    result.update(seconds=float(seconds), frames=float(num_frames(signal.size)),
+                  repeats=float(repeats))
+    return result
