@@ -1,0 +1,569 @@
+"""Offscreen rendering, colour presets, side-by-side panels, video and PNG writing."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
+import imageio.v3 as iio
+import imageio_ffmpeg
+import mujoco
+import numpy as np
+import pytest
+import soundfile as sf
+
+import assets
+from models.errors import AudioError, RenderError
+from sim import render
+from sim.render import FrameRenderer, RenderConfig, SideBySideRenderer
+
+# A few capsules named like the MJCF violinist, authored grey (the right upper arm painted green
+# by a material) so that only a preset makes them red or blue; "r_closeup"/"l_closeup" look
+# straight at the right/left upper arm from 0.35 m.
+TOY_MJCF = """
+<mujoco model="toy violinist">
+  <compiler angle="radian" autolimits="true"/>
+  <asset><material name="paint" rgba="0 0.9 0 1" specular="0.3"/></asset>
+  <worldbody>
+    <light name="key" pos="0 -1 4" dir="0 0.25 -1" castshadow="true"/>
+    <geom name="floor" type="plane" size="3 3 0.1" rgba="0.8 0.8 0.8 1"/>
+    <camera name="front" pos="0 -3.2 1.1" xyaxes="1 0 0 0 0 1"/>
+    <camera name="side" pos="3.2 0 1.1" xyaxes="0 1 0 0 0 1"/>
+    <camera name="r_closeup" pos="-0.42 -0.35 1.6" xyaxes="1 0 0 0 0 1"/>
+    <camera name="l_closeup" pos="0.42 -0.35 1.6" xyaxes="1 0 0 0 0 1"/>
+    <body name="pelvis" pos="0 0 1.0">
+      <geom name="pelvis_hips" type="capsule" fromto="-0.12 0 0 0.12 0 0" size="0.1"/>
+      <geom name="leg_right" type="capsule" fromto="-0.1 0 0 -0.1 0 -0.95" size="0.06"/>
+      <geom name="leg_left" type="capsule" fromto="0.1 0 0 0.1 0 -0.95" size="0.06"/>
+      <geom name="thorax_box" type="capsule" fromto="0 0 0.05 0 0 0.55" size="0.14"/>
+      <geom name="head_ball" type="sphere" pos="0 0 0.8" size="0.11"/>
+      <body name="r_arm" pos="-0.25 0 0.6">
+        <joint name="r_shoulder" type="hinge" axis="0 1 0" range="-1.5 1.5"/>
+        <geom name="r_upperarm" type="capsule" fromto="0 0 0 -0.35 0 0" size="0.05"
+              material="paint"/>
+        <geom name="r_hand" type="sphere" pos="-0.38 0 0" size="0.04"/>
+        <geom name="bow_stick" type="capsule" fromto="-0.38 0 0 -0.38 -0.55 0.1" size="0.01"/>
+        <geom name="bow_hair" type="box" pos="-0.38 -0.27 0.03" size="0.004 0.25 0.004"/>
+      </body>
+      <body name="l_arm" pos="0.25 0 0.6">
+        <joint name="l_shoulder" type="hinge" axis="0 1 0" range="-1.5 1.5"/>
+        <geom name="l_upperarm" type="capsule" fromto="0 0 0 0.35 0 0" size="0.05"/>
+      </body>
+      <geom name="violin_body" type="box" pos="0.12 -0.25 0.62" size="0.1 0.03 0.17"/>
+      <geom name="string_a" type="capsule" fromto="0.12 -0.285 0.47 0.12 -0.285 0.77"
+            size="0.003"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+SMALL = RenderConfig(width=160, height=120)
+FPS = 30
+
+
+@pytest.fixture(scope="module")
+def toy() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(TOY_MJCF)
+
+
+@pytest.fixture(scope="module")
+def small_renderer(toy):
+    with FrameRenderer(toy, SMALL) as renderer:
+        yield renderer
+
+
+def _pose(model: mujoco.MjModel, r_shoulder: float = 0.0, l_shoulder: float = 0.0) -> np.ndarray:
+    qpos = model.qpos0.copy()
+    qpos[model.jnt_qposadr[model.joint("r_shoulder").id]] = r_shoulder
+    qpos[model.jnt_qposadr[model.joint("l_shoulder").id]] = l_shoulder
+    return qpos
+
+
+def _centre_rgb(frame: np.ndarray, half: int = 4) -> np.ndarray:
+    h, w = frame.shape[0] // 2, frame.shape[1] // 2
+    return frame[h - half:h + half, w - half:w + half].reshape(-1, 3).mean(axis=0)
+
+
+def _solid_frames(n: int, width: int = 64, height: int = 48):
+    """Frame i is grey level 20*i (i < 12)."""
+    for i in range(n):
+        yield np.full((height, width, 3), 20 * i, dtype=np.uint8)
+
+
+def _read_video(path) -> tuple[dict, list[np.ndarray]]:
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    width, height = meta["size"]
+    frames = [np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3) for buf in reader]
+    return meta, frames
+
+
+def _write_tone(path, seconds: float = 0.5, rate: int = 44100) -> None:
+    t = np.arange(int(seconds * rate)) / rate
+    sf.write(str(path), 0.3 * np.sin(2 * math.pi * 440.0 * t), rate)
+
+
+# ----- configuration and presets ---------------------------------------------------------------
+
+def test_config_defaults_match_the_design():
+    config = RenderConfig()
+    assert (config.width, config.height, config.fps, config.camera) == (640, 480, 30.0, "front")
+    assert config.shadows and config.preset == "figure"
+
+
+@pytest.mark.parametrize("kwargs", [{"width": 641}, {"height": 0}, {"fps": 0},
+                                    {"preset": "cartoon"}, {"multisamples": -1}])
+def test_config_rejects_bad_values(kwargs):
+    with pytest.raises(RenderError):
+        RenderConfig(**kwargs)
+
+
+@pytest.mark.parametrize("name, part", [("pelvis_hips", "torso"), ("leg_left", "torso"),
+                                        ("head", "torso"), ("r_forearm", "right_arm"),
+                                        ("l_hand", "left_arm"), ("bow_hair", "bow"),
+                                        ("violin_body", "violin"), ("string_e", "strings"),
+                                        ("torso_skull", "torso"), ("right_arm_palm", "right_arm"),
+                                        ("left_arm_upper", "left_arm"), ("string_G", "strings"),
+                                        ("floor", None), ("", None)])
+def test_body_part_by_name_prefix(name, part):
+    assert render.body_part(name) == part
+
+
+def test_presets_colour_parts():
+    red, blue, green = (render.preset_colour(n, "figure") for n in ("r_a", "l_a", "thorax"))
+    assert red[0] > 2 * max(red[1:]) and blue[2] > 2 * max(blue[:2])
+    assert green[1] > 1.5 * max(green[0], green[2])
+    assert render.preset_colour("head_ball", "natural") == render.SKIN
+    assert render.preset_colour("r_upperarm", "natural") == render.CLOTHES
+    assert render.preset_colour("r_hand", "natural") == render.SKIN
+    assert render.preset_colour("torso_skull", "natural") == render.SKIN
+    assert render.preset_colour("torso_chest", "natural") == render.CLOTHES
+    assert render.preset_colour("right_arm_fingers", "natural") == render.SKIN
+    assert min(render.preset_colour("bow_hair", "natural")) > 0.8  # light bow hair
+    assert min(render.preset_colour("torso_hair", "natural")) > 0.45  # light hair
+    ebony = render.preset_colour("violin_fingerboard", "natural")
+    varnish = render.preset_colour("violin_body", "natural")
+    assert max(ebony) < 0.1 and varnish[0] > varnish[1] > varnish[2]
+    assert render.preset_colour("floor", "natural") is None
+    with pytest.raises(RenderError):
+        render.preset_colour("r_a", "cartoon")
+
+
+def test_prepare_model_works_on_a_copy(toy):
+    rgba_before = toy.geom_rgba.copy()
+    shadows_before = toy.light_castshadow.copy()
+    prepared = render.prepare_model(toy, RenderConfig(shadows=False, width=800, height=600))
+    np.testing.assert_array_equal(toy.geom_rgba, rgba_before)
+    np.testing.assert_array_equal(toy.light_castshadow, shadows_before)
+    r_arm = prepared.geom("r_upperarm").id
+    np.testing.assert_allclose(prepared.geom_rgba[r_arm, :3], render.FIGURE_COLOURS["right_arm"])
+    assert prepared.geom_matid[r_arm] == toy.geom_matid[r_arm] >= 0  # shading kept
+    floor = prepared.geom("floor").id
+    np.testing.assert_array_equal(prepared.geom_rgba[floor], toy.geom_rgba[floor])
+    assert not prepared.light_castshadow.any()
+    assert (prepared.vis.global_.offwidth, prepared.vis.global_.offheight) == (800, 600)
+    with_shadows = render.prepare_model(toy, RenderConfig())
+    assert with_shadows.vis.quality.shadowsize == render.SHADOW_MAP_SIZE == 1024
+    assert with_shadows.light_castshadow.all()
+
+
+# ----- frames --------------------------------------------------------------------------------
+
+def test_frame_is_not_blank_and_follows_the_pose(toy, small_renderer):
+    rest = small_renderer.render(_pose(toy))
+    assert rest.shape == (120, 160, 3) and rest.dtype == np.uint8
+    assert rest.std() > 20.0  # a figure on a floor, not one flat colour
+    np.testing.assert_array_equal(small_renderer.render(_pose(toy)), rest)  # deterministic
+    raised = small_renderer.render(_pose(toy, r_shoulder=1.2))
+    changed = np.abs(raised.astype(int) - rest.astype(int)).max(axis=2) > 30
+    assert 0.005 < changed.mean() < 0.5  # the arm moved, the scene did not vanish
+
+
+def test_figure_preset_colours_the_arms(toy):
+    for camera, channel in (("r_closeup", 0), ("l_closeup", 2)):
+        with FrameRenderer(toy, RenderConfig(width=96, height=72, camera=camera)) as renderer:
+            rgb = _centre_rgb(renderer.render(_pose(toy)))
+        others = np.delete(rgb, channel)
+        assert rgb[channel] > 60 and rgb[channel] > 1.6 * others.max(), (camera, rgb)
+
+
+def test_natural_preset_dresses_the_arm_dark(toy):
+    config = RenderConfig(width=96, height=72, camera="r_closeup", preset="natural")
+    with FrameRenderer(toy, config) as renderer:
+        rgb = _centre_rgb(renderer.render(_pose(toy)))
+    assert rgb.max() < 90 and rgb[0] < 1.5 * rgb[2]  # dark clothes, not red
+
+
+def test_shadows_darken_the_floor(toy):
+    frames = {}
+    for shadows in (True, False):
+        with FrameRenderer(toy, RenderConfig(width=160, height=120, shadows=shadows)) as r:
+            frames[shadows] = r.render(_pose(toy)).astype(float)
+    floor = slice(100, 120)  # bottom rows: floor around the feet
+    assert frames[True][floor].mean() < frames[False][floor].mean() - 2.0
+
+
+MIRROR_MJCF = """
+<mujoco>
+  <asset><material name="mirror" rgba="0.3 0.3 0.3 1" reflectance="0.8"/></asset>
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="2 2 0.1" material="mirror"/>
+    <geom name="ball" type="sphere" pos="0 0 0.3" size="0.2" rgba="0.9 0.1 0.1 1"/>
+    <camera name="front" pos="0 -1.5 0.6" xyaxes="1 0 0 0 0.4 1"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_reflections_are_off_unless_asked():
+    model = mujoco.MjModel.from_xml_string(MIRROR_MJCF)
+    redness = {}
+    for reflections in (False, True):
+        config = RenderConfig(width=96, height=72, reflections=reflections)
+        with FrameRenderer(model, config) as renderer:
+            frame = renderer.render(model.qpos0).astype(float)
+        floor = frame[38:62, 30:66]  # the floor below the ball, where its mirror image falls
+        redness[reflections] = (floor[..., 0] - floor[..., 2]).mean()
+    assert redness[True] > redness[False] + 5.0  # the red ball shows in the mirror
+
+
+def test_frames_stream_a_trajectory(toy, small_renderer):
+    trajectory = np.stack([_pose(toy, r_shoulder=a) for a in (0.0, 0.6, 1.2)])
+    stream = small_renderer.frames(trajectory)
+    assert not isinstance(stream, list)
+    frames = list(stream)
+    assert len(frames) == 3
+    np.testing.assert_array_equal(frames[2], small_renderer.render(trajectory[2]))
+    assert not np.array_equal(frames[0], frames[1])
+
+
+def test_bad_poses_raise(toy, small_renderer):
+    with pytest.raises(RenderError):
+        small_renderer.render(np.zeros(toy.nq + 1))
+    with pytest.raises(RenderError):
+        list(small_renderer.frames(np.full((2, toy.nq), np.nan)))
+    with pytest.raises(RenderError):
+        list(small_renderer.frames(np.zeros((0, toy.nq))))
+
+
+def test_unknown_camera_names_the_cameras(toy):
+    with pytest.raises(RenderError, match="front"):
+        FrameRenderer(toy, RenderConfig(camera="balcony"))
+
+
+def test_gl_failure_is_one_line_with_a_fix(toy, monkeypatch):
+    def no_gl(*args, **kwargs):
+        raise RuntimeError("eglInitialize() failed\nwith details")
+
+    monkeypatch.setattr(mujoco, "Renderer", no_gl)
+    with pytest.raises(RenderError) as info:
+        FrameRenderer(toy, SMALL)
+    message = str(info.value)
+    assert message.startswith("no OpenGL backend works") and "\n" not in message
+    assert f"MUJOCO_GL={os.environ['MUJOCO_GL']}" in message and "libosmesa6" in message
+
+
+# ----- side by side --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("width, n, widths", [(640, 3, [214, 213, 213]), (640, 2, [320, 320]),
+                                              (160, 1, [160])])
+def test_panel_widths_sum_to_the_width(width, n, widths):
+    assert render.panel_widths(width, n) == widths
+
+
+def test_panel_widths_reject_impossible_splits():
+    with pytest.raises(RenderError):
+        render.panel_widths(160, 0)
+    with pytest.raises(RenderError):
+        render.panel_widths(4, 5)
+
+
+def test_side_by_side_keeps_the_width(toy):
+    poses = [_pose(toy), _pose(toy, r_shoulder=1.2), _pose(toy)]
+    with SideBySideRenderer(toy, 3, SMALL) as renderer:
+        frame = renderer.render(poses)
+    assert frame.shape == (120, 160, 3)
+    left, middle, right = frame[:, :54], frame[:, 54:107], frame[:, 107:]
+    np.testing.assert_array_equal(left[:, :53], right)  # same pose, same centre crop
+    assert np.abs(middle.astype(int) - right.astype(int)).max() > 30
+    with pytest.raises(RenderError):
+        SideBySideRenderer(toy, 2, SMALL, labels=["only one"])
+
+
+def test_labels_mark_only_their_corner(toy):
+    poses = [_pose(toy), _pose(toy)]
+    with SideBySideRenderer(toy, 2, SMALL) as plain:
+        bare = plain.render(poses)
+    with SideBySideRenderer(toy, 2, SMALL, labels=["A2B", "ground truth"]) as labelled:
+        marked = labelled.render(poses)
+    stamp_h = max(stamp.alpha.shape[0] for stamp in labelled._labels)
+    np.testing.assert_array_equal(marked[stamp_h:], bare[stamp_h:])
+    corner = marked[:stamp_h, :20].astype(int)
+    assert corner.max() > 200  # white text on the dark box
+    assert not np.array_equal(marked[:stamp_h, 80:100], bare[:stamp_h, 80:100])  # second label
+
+
+def test_side_by_side_trajectories_must_match(toy):
+    with SideBySideRenderer(toy, 2, SMALL) as renderer:
+        with pytest.raises(RenderError, match="differ in length"):
+            list(renderer.frames([np.tile(toy.qpos0, (3, 1)), np.tile(toy.qpos0, (4, 1))]))
+
+
+# ----- video writing -------------------------------------------------------------------------
+
+def test_video_has_the_frames_and_fps(tmp_path):
+    path = render.write_video(tmp_path / "grey.mp4", _solid_frames(12), size=(64, 48), fps=FPS)
+    assert path == tmp_path / "grey.mp4" and sorted(os.listdir(tmp_path)) == ["grey.mp4"]
+    meta, frames = _read_video(path)
+    assert meta["fps"] == FPS and tuple(meta["size"]) == (64, 48)
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert len(frames) == 12
+    levels = [frame.mean() for frame in frames]
+    np.testing.assert_allclose(levels, [20 * i for i in range(12)], atol=4.0)
+    assert not any("Audio:" in line for line in render.ffmpeg_streams(path))
+
+
+def test_video_keeps_colours(tmp_path):
+    red = np.zeros((48, 64, 3), dtype=np.uint8)
+    red[..., 0] = 220
+    path = render.write_video(tmp_path / "red.mp4", [red] * 3, size=(64, 48))
+    _, frames = _read_video(path)
+    rgb = frames[1].reshape(-1, 3).mean(axis=0)
+    assert rgb[0] > 180 and rgb[1] < 40 and rgb[2] < 40
+
+
+def test_video_muxes_audio(tmp_path):
+    tone = tmp_path / "tone.wav"
+    _write_tone(tone, seconds=0.4)
+    path = render.write_video(tmp_path / "with_audio.mp4", _solid_frames(12), size=(64, 48),
+                              audio_path=tone)
+    streams = render.ffmpeg_streams(path)
+    assert sum("Video: h264" in line for line in streams) == 1
+    assert sum("Audio: aac" in line for line in streams) == 1
+    meta, frames = _read_video(path)
+    assert len(frames) == 12 and meta["audio_codec"] == "aac"
+
+
+def test_video_replaces_an_existing_file(tmp_path):
+    target = tmp_path / "out.mp4"
+    target.write_bytes(b"old")
+    render.write_video(target, _solid_frames(4), size=(64, 48))
+    assert target.stat().st_size > 3 and sorted(os.listdir(tmp_path)) == ["out.mp4"]
+
+
+class Boom(Exception):
+    pass
+
+
+def _frames_then(exc: BaseException, n: int = 5):
+    yield from _solid_frames(n)
+    raise exc
+
+
+@pytest.mark.parametrize("exc", [Boom("renderer died"), KeyboardInterrupt()])
+def test_failure_mid_stream_leaves_nothing(tmp_path, exc):
+    with pytest.raises(type(exc)):
+        render.write_video(tmp_path / "broken.mp4", _frames_then(exc), size=(64, 48))
+    assert os.listdir(tmp_path) == []
+
+
+def test_failure_mid_stream_keeps_the_old_file(tmp_path):
+    target = tmp_path / "keep.mp4"
+    target.write_bytes(b"previous")
+    with pytest.raises(Boom):
+        render.write_video(target, _frames_then(Boom()), size=(64, 48))
+    assert os.listdir(tmp_path) == ["keep.mp4"] and target.read_bytes() == b"previous"
+
+
+def test_bad_frames_raise_and_leave_nothing(tmp_path):
+    def wrong_size():
+        yield np.zeros((48, 64, 3), dtype=np.uint8)
+        yield np.zeros((48, 62, 3), dtype=np.uint8)
+
+    with pytest.raises(RenderError, match="frame 1"):
+        render.write_video(tmp_path / "bad.mp4", wrong_size(), size=(64, 48))
+    with pytest.raises(RenderError, match="frame 0"):
+        render.write_video(tmp_path / "bad.mp4", [np.zeros((48, 64, 3))], size=(64, 48))
+    with pytest.raises(RenderError, match="no frames"):
+        render.write_video(tmp_path / "bad.mp4", [], size=(64, 48))
+    assert os.listdir(tmp_path) == []
+
+
+def test_bad_video_arguments_raise(tmp_path):
+    with pytest.raises(RenderError, match="even"):
+        render.write_video(tmp_path / "odd.mp4", _solid_frames(2, 63, 48), size=(63, 48))
+    with pytest.raises(RenderError, match=".mp4"):
+        render.write_video(tmp_path / "clip.avi", _solid_frames(2), size=(64, 48))
+    with pytest.raises(AudioError):
+        render.write_video(tmp_path / "a.mp4", _solid_frames(2), size=(64, 48),
+                           audio_path=tmp_path / "missing.wav")
+    assert os.listdir(tmp_path) == []
+
+
+def test_missing_folder_is_one_line(tmp_path):
+    with pytest.raises(RenderError) as info:
+        render.write_video(tmp_path / "nowhere" / "v.mp4", _solid_frames(2), size=(64, 48))
+    assert "does not exist" in str(info.value) and "\n" not in str(info.value)
+    (tmp_path / "plain_file").write_text("x")
+    with pytest.raises(RenderError, match="does not exist"):
+        render.write_video(tmp_path / "plain_file" / "v.mp4", _solid_frames(2), size=(64, 48))
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="permission bits do not stop root; the next test covers the mapping")
+def test_read_only_folder_is_one_line(tmp_path):
+    folder = tmp_path / "read_only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        with pytest.raises(RenderError, match="not writable"):
+            render.write_video(folder / "v.mp4", _solid_frames(2), size=(64, 48))
+        assert os.listdir(folder) == []
+    finally:
+        folder.chmod(0o700)
+
+
+def test_refused_temporary_file_is_one_line(tmp_path, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(render, "open", refuse, raising=False)
+    with pytest.raises(RenderError) as info:
+        render.write_video(tmp_path / "v.mp4", _solid_frames(2), size=(64, 48))
+    assert "not writable" in str(info.value) and "Permission denied" in str(info.value)
+    assert "\n" not in str(info.value) and os.listdir(tmp_path) == []
+
+
+# ----- composed outputs ----------------------------------------------------------------------
+
+def test_render_video_single_and_side_by_side(toy, tmp_path):
+    trajectory = np.stack([_pose(toy, r_shoulder=a) for a in np.linspace(0, 1.2, 8)])
+    tone = tmp_path / "tone.wav"
+    _write_tone(tone, seconds=8 / FPS)
+    config = RenderConfig(width=96, height=72)
+    single = render.render_video(toy, trajectory, tmp_path / "single.mp4", config,
+                                 audio_path=tone, progress=False)
+    meta, frames = _read_video(single)
+    assert len(frames) == 8 and tuple(meta["size"]) == (96, 72) and meta["fps"] == FPS
+    assert any("Audio:" in line for line in render.ffmpeg_streams(single))
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 30  # arm moved
+
+    both = render.render_video(toy, [trajectory, trajectory[::-1]], tmp_path / "both.mp4",
+                               config, progress=False, labels=["A2B", "truth"])
+    meta, frames = _read_video(both)
+    assert len(frames) == 8 and tuple(meta["size"]) == (96, 72)
+    with pytest.raises(RenderError):
+        render.render_video(toy, trajectory[:, :-1], tmp_path / "bad.mp4", config,
+                            progress=False)
+    assert sorted(os.listdir(tmp_path)) == ["both.mp4", "single.mp4", "tone.wav"]
+
+
+def test_keyframe_strip_size(toy, tmp_path):
+    trajectory = np.stack([_pose(toy, r_shoulder=a) for a in np.linspace(0, 1.2, 10)])
+    config = RenderConfig(width=64, height=48)
+    path = render.keyframe_strip(toy, trajectory, tmp_path / "strip.png", n=4, config=config)
+    strip = iio.imread(path)
+    assert strip.shape == (48, 4 * 64, 3) and strip.dtype == np.uint8
+    first, last = strip[:, :64].astype(int), strip[:, -64:].astype(int)
+    assert np.abs(first - last).max() > 30  # first and last keyframes differ
+    with pytest.raises(RenderError):
+        render.keyframe_strip(toy, trajectory, tmp_path / "too_many.png", n=11, config=config)
+    with pytest.raises(RenderError):
+        render.keyframe_strip(toy, trajectory, tmp_path / "strip.jpg", n=2, config=config)
+    assert sorted(os.listdir(tmp_path)) == ["strip.png"]
+
+
+def test_render_bench_reports_every_rate(toy):
+    result = render.render_bench(toy, seconds=0.2, config=RenderConfig(width=96, height=72))
+    for key in ("render_fps_shadows", "render_fps_no_shadows", "render_encode_fps_shadows",
+                "render_encode_fps_no_shadows"):
+        assert result[key] > 1.0, key
+    assert result["shadow_map"] == 1024 and result["x264_preset"] == render.X264_PRESET
+    with pytest.raises(RenderError):
+        render.render_bench(toy, seconds=0)
+
+
+def test_bench_trajectory_stays_in_range(toy):
+    qpos = render.bench_trajectory(toy, 90)
+    assert qpos.shape == (90, toy.nq)
+    for joint in ("r_shoulder", "l_shoulder"):
+        column = qpos[:, toy.jnt_qposadr[toy.joint(joint).id]]
+        lo, hi = toy.jnt_range[toy.joint(joint).id]
+        assert lo <= column.min() < column.max() <= hi and column.std() > 0.3
+    np.testing.assert_array_equal(qpos, render.bench_trajectory(toy, 90))  # seeded
+
+
+# ----- the shipped violinist ------------------------------------------------------------------
+
+SCENE = assets.path("violinist", "scene.xml")
+
+
+@pytest.fixture(scope="module")
+def scene() -> mujoco.MjModel:
+    if not SCENE.exists():
+        pytest.skip("assets/violinist/scene.xml is not built yet")
+    from sim.body import load_model
+
+    return load_model()
+
+
+def _pixel_geom_names(model: mujoco.MjModel, config: RenderConfig) -> np.ndarray:
+    """Name of the geom seen at each pixel (H, W) ("" for none), by segmentation rendering."""
+    prepared = render.prepare_model(model, config)
+    renderer = mujoco.Renderer(prepared, height=config.height, width=config.width)
+    try:
+        data = mujoco.MjData(prepared)
+        mujoco.mj_forward(prepared, data)
+        renderer.enable_segmentation_rendering()
+        renderer.update_scene(data, config.camera)
+        segments = renderer.render()
+    finally:
+        renderer.close()
+    names = np.array([prepared.geom(i).name for i in range(prepared.ngeom)] + [""])
+    is_geom = segments[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
+    return names[np.where(is_geom, segments[..., 0], -1)]
+
+
+def _part_mask(names: np.ndarray, part: str) -> np.ndarray:
+    parts = np.vectorize(lambda name: render.body_part(name) or "", otypes=[str])(names)
+    return parts == part
+
+
+@pytest.mark.parametrize("camera", ["front", "side"])
+def test_scene_figure_preset_colours_the_parts(scene, camera):
+    config = RenderConfig(width=160, height=120, camera=camera)
+    with FrameRenderer(scene, config) as renderer:
+        frame = renderer.render(scene.qpos0)
+    assert frame.std() > 15.0
+    names = _pixel_geom_names(scene, config)
+    torso = _part_mask(names, "torso")
+    assert torso.mean() > 0.01, "the torso is in view"
+    rgb = frame[torso].mean(axis=0)
+    assert rgb[1] > 1.3 * max(rgb[0], rgb[2]), rgb  # green torso
+    for part, channel in (("right_arm", 0), ("left_arm", 2)):
+        mask = _part_mask(names, part)
+        if mask.sum() >= 20:  # the side camera may hide the left arm
+            rgb = frame[mask].mean(axis=0)
+            assert rgb[channel] > 1.3 * np.delete(rgb, channel).max(), (part, rgb)
+
+
+def test_scene_natural_preset_dresses_the_player(scene):
+    config = RenderConfig(width=160, height=120, preset="natural")
+    with FrameRenderer(scene, config) as renderer:
+        frame = renderer.render(scene.qpos0).astype(float)
+    names = _pixel_geom_names(scene, config)
+    skull, chest = names == "torso_skull", names == "torso_chest"
+    assert skull.sum() >= 5 and chest.sum() >= 20
+    face = frame[skull].mean(axis=0)
+    assert face[0] > face[1] > face[2] and face[0] > 120, face  # skin
+    assert frame[chest].mean() < 80  # dark clothes
+
+
+def test_shipped_ffmpeg_has_libx264():
+    exe = imageio_ffmpeg.get_ffmpeg_exe()
+    version = subprocess.run([exe, "-version"], capture_output=True, text=True, check=True)
+    assert "libx264" in version.stdout  # the shipped ffmpeg can write H.264
