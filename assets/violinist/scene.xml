@@ -1,0 +1,36 @@
+<mujoco model="violinist scene">
+  <!-- The violinist on a stage: floor, lights and the project's cameras. -->
+  <include file="violinist.xml"/>
+
+  <statistic center="0.05 -0.2 1.1" extent="1.2"/>
+
+  <visual>
+    <headlight diffuse="0.5 0.5 0.5" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <rgba haze="0.15 0.25 0.35 1"/>
+    <global azimuth="-120" elevation="-15" offwidth="1280" offheight="960"/>
+  </visual>
+
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.35 0.45 0.55" rgb2="0.05 0.05 0.08"
+             width="512" height="3072"/>
+    <texture type="2d" name="stage" builtin="checker" mark="edge" rgb1="0.32 0.26 0.2"
+             rgb2="0.26 0.21 0.16" markrgb="0.4 0.33 0.25" width="300" height="300"/>
+    <material name="stage" texture="stage" texuniform="true" texrepeat="4 4" reflectance="0.1"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" pos="-1.2 -2.0 3.0" dir="0.4 0.6 -0.7" directional="true" castshadow="true"
+           diffuse="0.7 0.7 0.7"/>
+    <light name="fill" pos="1.5 -1.5 2.5" dir="-0.5 0.5 -0.6" directional="true"
+           castshadow="false" diffuse="0.3 0.3 0.3"/>
+    <geom name="floor" size="0 0 0.05" type="plane" material="stage" contype="0" conaffinity="0"/>
+    <!-- In front of the player (at -y), looking back at them: the whole body. -->
+    <camera name="front" pos="0.15 -2.7 1.15" xyaxes="1 0 0 0 0.1 1" fovy="45"/>
+    <!-- From the player's right (-x), looking toward +x. -->
+    <camera name="side" pos="-2.7 -0.25 1.15" xyaxes="0 -1 0 0.1 0 1" fovy="45"/>
+    <!-- Upper body from the front-right, following the thorax. -->
+    <camera name="closeup" pos="-0.55 -1.35 1.55" mode="targetbody" target="thorax" fovy="40"/>
+    <!-- Above the right shoulder onto the strings and the bow, following the violin. -->
+    <camera name="bow" pos="-0.3 -0.55 1.95" mode="targetbody" target="violin" fovy="40"/>
+  </worldbody>
+</mujoco>

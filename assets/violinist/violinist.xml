@@ -1,0 +1,474 @@
+<mujoco model="violinist">
+  <!--
+    A standing violinist: fixed pelvis and legs, a swaying torso and neck, two 7-joint arms,
+    a violin held between the left collarbone and the chin, a bow held in the right hand.
+
+    World: z up, metres, the player faces -y; the player's right is -x, left is +x.
+    Body height H = 1.75 m. Segment lengths are fractions of H from Winter, "Biomechanics and
+    Motor Control of Human Movement" (4th ed., 2009), Fig. 4.1 and Table 4.1 (Dempster's data):
+    see README.md for every number. Joint ranges: AAOS normal ranges (Greene & Heckman,
+    "The Clinical Measurement of Joint Motion", AAOS 1994).
+
+    Every arm joint is named for the motion its positive angle makes, the same on both sides:
+    flexion, abduction, internal rotation, pronation, wrist flexion, radial deviation. The axes
+    are mirrored between the arms so that one range fits both.
+  -->
+  <compiler angle="radian" autolimits="true"/>
+
+  <!-- 1/600 s physics step: 20 substeps per 1/30 s skeleton frame. -->
+  <option timestep="0.0016666666666666668" integrator="implicitfast">
+    <!-- Contacts are off in the dynamics: position actuators track targets and sim.checks
+         measures interpenetration geometrically on the collision geoms. -->
+    <flag contact="disable"/>
+  </option>
+
+  <visual>
+    <!-- A 1024 shadow map: the default 4096 costs 3-5x frame time on CPU renderers. -->
+    <quality shadowsize="1024"/>
+  </visual>
+
+  <default>
+    <default class="violinist">
+      <geom solref="0.004 1"/>
+      <site group="4" size="0.01" rgba="1 1 0 1"/>
+
+      <default class="visual">
+        <geom contype="0" conaffinity="0" group="2"/>
+      </default>
+      <default class="collision">
+        <geom group="3" rgba="0.5 0.5 0.5 0.3"/>
+      </default>
+
+      <!--
+        Per-joint classes. kp is chosen so that each joint closes a step within a few frames
+        (natural frequency 20-40 rad/s given the segment inertias of Winter's Table 4.1) and
+        damping is about critical for that kp; armature keeps the small wrist joints stable at
+        the 1/600 s step.
+      -->
+      <default class="spine">
+        <!-- Torso inertia about the lumbosacral joint ~4 kg m^2: kp 2000 -> 22 rad/s. -->
+        <joint damping="180" armature="0.1"/>
+        <position kp="2000" inheritrange="1"/>
+        <!-- Thoracolumbar sway only: AAOS flexion 80, extension 25, lateral bend 35,
+             rotation 45 degrees; a violinist sways within a fraction of them. -->
+        <default class="spine_flex">
+          <joint axis="1 0 0" range="-0.2618 0.3491"/>   <!-- -15 .. +20 deg -->
+        </default>
+        <default class="spine_bend">
+          <joint axis="0 1 0" range="-0.1745 0.1745"/>   <!-- +-10 deg -->
+        </default>
+        <default class="spine_twist">
+          <joint axis="0 0 1" range="-0.2618 0.2618"/>   <!-- +-15 deg -->
+        </default>
+      </default>
+
+      <default class="neck">
+        <!-- Head and neck 5.7 kg (0.081 M), inertia about C7 ~0.1 kg m^2: kp 100. -->
+        <joint damping="6" armature="0.01"/>
+        <position kp="100" inheritrange="1"/>
+        <!-- Cervical: AAOS flexion 45, extension 45, lateral bend 45, rotation 60 degrees;
+             limited here to what holding the violin with the chin needs. -->
+        <default class="neck_flex">
+          <joint axis="1 0 0" range="-0.3491 0.6981"/>   <!-- -20 .. +40 deg -->
+        </default>
+        <default class="neck_tilt">
+          <joint axis="0 1 0" range="-0.5236 0.5236"/>   <!-- +-30 deg -->
+        </default>
+        <default class="neck_turn">
+          <joint axis="0 0 1" range="-0.8727 0.8727"/>   <!-- +-50 deg -->
+        </default>
+      </default>
+
+      <default class="shoulder">
+        <!-- Arm + bow inertia about the shoulder ~0.45 kg m^2: kp 300 -> 26 rad/s. -->
+        <joint damping="25" armature="0.05"/>
+        <position kp="300" inheritrange="1"/>
+        <default class="shoulder_flex">
+          <!-- AAOS: flexion 180, extension 60 degrees. -->
+          <joint range="-1.0472 3.1416"/>
+        </default>
+        <default class="shoulder_abd">
+          <!-- AAOS: abduction 180 degrees; cross-body adduction 50 degrees. -->
+          <joint range="-0.8727 3.1416"/>
+        </default>
+        <default class="shoulder_rot">
+          <!-- AAOS: internal rotation 70, external rotation 90 degrees. -->
+          <joint range="-1.5708 1.2217"/>
+        </default>
+      </default>
+
+      <default class="elbow">
+        <!-- Forearm + hand + bow inertia about the elbow ~0.07 kg m^2: kp 120 -> 41 rad/s. -->
+        <joint damping="6" armature="0.02"/>
+        <position kp="120" inheritrange="1"/>
+        <default class="elbow_flex">
+          <!-- AAOS: elbow flexion 150 degrees, extension 0. -->
+          <joint range="0 2.618"/>
+        </default>
+      </default>
+
+      <default class="wrist">
+        <!-- Hand + bow inertia about the wrist or the forearm axis ~0.013 kg m^2: kp 30. -->
+        <joint damping="1.2" armature="0.01"/>
+        <position kp="30" inheritrange="1"/>
+        <default class="forearm_pro">
+          <!-- AAOS: pronation 80, supination 80 degrees (0 = thumb forward, palm medial). -->
+          <joint range="-1.3963 1.3963"/>
+        </default>
+        <default class="wrist_flex">
+          <!-- AAOS: wrist flexion 80, extension 70 degrees. -->
+          <joint range="-1.2217 1.3963"/>
+        </default>
+        <default class="wrist_dev">
+          <!-- AAOS: radial deviation 20, ulnar deviation 30 degrees. -->
+          <joint range="-0.5236 0.3491"/>
+        </default>
+      </default>
+
+      <default class="string">
+        <geom type="capsule" contype="0" conaffinity="0" group="2" material="string"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <!-- Part colours of the project's renders: torso green, left arm blue, right arm red. -->
+    <material name="torso" rgba="0.30 0.65 0.35 1"/>
+    <material name="left_arm" rgba="0.25 0.45 0.85 1"/>
+    <material name="right_arm" rgba="0.85 0.25 0.25 1"/>
+    <material name="skin" rgba="0.92 0.76 0.62 1"/>
+    <material name="varnish" rgba="0.55 0.25 0.08 1" specular="0.6" shininess="0.6"/>
+    <material name="ebony" rgba="0.08 0.06 0.05 1" specular="0.4"/>
+    <material name="maple" rgba="0.85 0.70 0.45 1"/>
+    <material name="string" rgba="0.85 0.85 0.80 1" specular="0.8"/>
+    <material name="pernambuco" rgba="0.35 0.15 0.06 1"/>
+    <material name="horsehair" rgba="0.96 0.95 0.88 1"/>
+  </asset>
+
+  <worldbody>
+    <!-- Pelvis fixed to the world at hip height 0.530 H = 0.9275 m. -->
+    <body name="pelvis" childclass="violinist" pos="0 0 0.9275">
+      <site name="hip" pos="0 0 0"/>
+      <!-- Hip joint centres 0.1 H apart (about half of Winter's 0.191 H hip width). -->
+      <site name="right_hip" pos="-0.0875 0 0"/>
+      <site name="left_hip" pos="0.0875 0 0"/>
+      <!-- Knees at 0.285 H (thigh 0.245 H), ankles at 0.039 H (shank 0.246 H). -->
+      <site name="right_knee" pos="-0.0875 0 -0.42875"/>
+      <site name="left_knee" pos="0.0875 0 -0.42875"/>
+      <geom name="torso_pelvis" class="visual" type="capsule" size="0.095"
+            fromto="-0.07 0 0.03 0.07 0 0.03" material="torso"/>
+      <geom name="torso_right_thigh" class="visual" type="capsule" size="0.07"
+            fromto="-0.0875 0 0 -0.0875 0 -0.42875" material="torso"/>
+      <geom name="torso_left_thigh" class="visual" type="capsule" size="0.07"
+            fromto="0.0875 0 0 0.0875 0 -0.42875" material="torso"/>
+      <geom name="torso_right_shank" class="visual" type="capsule" size="0.05"
+            fromto="-0.0875 0 -0.42875 -0.0875 0 -0.8593" material="torso"/>
+      <geom name="torso_left_shank" class="visual" type="capsule" size="0.05"
+            fromto="0.0875 0 -0.42875 0.0875 0 -0.8593" material="torso"/>
+      <!-- Foot length 0.152 H = 0.266 m, heel 0.05 m behind the ankle. -->
+      <geom name="torso_right_foot" class="visual" type="box" size="0.045 0.133 0.033"
+            pos="-0.0875 -0.083 -0.8895" material="torso"/>
+      <geom name="torso_left_foot" class="visual" type="box" size="0.045 0.133 0.033"
+            pos="0.0875 -0.083 -0.8895" material="torso"/>
+      <geom name="torso_pelvis_collision" class="collision" type="capsule" size="0.095"
+            fromto="-0.07 0 0.03 0.07 0 0.03"/>
+      <geom name="torso_thighs_collision" class="collision" type="box" size="0.16 0.075 0.2"
+            pos="0 0 -0.22"/>
+
+      <!-- Abdomen 0.139 M of M = 70 kg stays with the pelvis; the trunk bends above it. -->
+      <geom name="torso_abdomen" class="visual" type="ellipsoid" size="0.14 0.095 0.17"
+            pos="0 0 0.19" material="torso"/>
+      <geom name="torso_abdomen_collision" class="collision" type="ellipsoid"
+            size="0.14 0.095 0.17" pos="0 0 0.19"/>
+
+      <!-- The trunk sways about mid-trunk (T12/L1), half way from the hip to the thorax
+           joint: the skeleton's spine joint is the pivot, so no bone changes length. -->
+      <body name="spine" pos="0 0 0.252" gravcomp="1">
+        <inertial pos="0 0 0.05" mass="1.0" diaginertia="0.01 0.01 0.01"/>
+        <joint name="spine_flex" class="spine_flex"/>
+        <joint name="spine_bend" class="spine_bend"/>
+        <joint name="spine_twist" class="spine_twist"/>
+        <site name="spine" pos="0 0 0"/>
+
+        <!-- Thorax joint at shoulder height 0.818 H = 1.4315 m. -->
+        <body name="thorax" pos="0 0 0.252" gravcomp="1">
+          <!-- Thorax 0.216 M. -->
+          <inertial pos="0 0 -0.13" mass="15.12" diaginertia="0.22 0.16 0.17"/>
+          <site name="thorax" pos="0 0 0"/>
+          <geom name="torso_chest" class="visual" type="ellipsoid" size="0.155 0.105 0.19"
+                pos="0 0 -0.14" material="torso"/>
+          <geom name="torso_shoulders" class="visual" type="capsule" size="0.05"
+                fromto="-0.15 0.01 -0.01 0.15 0.01 -0.01" material="torso"/>
+          <geom name="torso_chest_collision" class="collision" type="ellipsoid"
+                size="0.155 0.105 0.19" pos="0 0 -0.14"/>
+
+          <!-- The head and neck turn about the thorax joint (base of the neck), so the
+               thorax-nose bone keeps its length. -->
+          <body name="neck" pos="0 0 0" gravcomp="1">
+            <inertial pos="0 0 0.04" mass="0.5" diaginertia="0.001 0.001 0.001"/>
+            <joint name="neck_flex" class="neck_flex"/>
+            <joint name="neck_tilt" class="neck_tilt"/>
+            <joint name="neck_turn" class="neck_turn"/>
+            <geom name="torso_neck" class="visual" type="capsule" size="0.05"
+                  fromto="0 0.01 0 0 -0.01 0.14" material="skin"/>
+
+            <body name="head" pos="0 -0.01 0.13">
+              <!-- Head 0.073 M (head and neck 0.081 M). -->
+              <inertial pos="0 -0.015 0.08" mass="5.1" diaginertia="0.028 0.024 0.02"/>
+              <!-- Nose near 0.90 H, the top of the head at H. -->
+              <site name="neck" pos="0 -0.105 0.02"/>
+              <site name="head" pos="0 -0.02 0.13"/>
+              <!-- Where the left jaw rests on the chinrest. -->
+              <site name="chin" pos="0.045 -0.05 -0.062"/>
+              <geom name="torso_skull" class="visual" type="ellipsoid" size="0.075 0.095 0.105"
+                    pos="0 -0.015 0.08" material="skin"/>
+              <geom name="torso_nose" class="visual" type="capsule" size="0.012"
+                    fromto="0 -0.095 0.05 0 -0.11 0.015" material="skin"/>
+              <geom name="torso_chin" class="visual" type="capsule" size="0.022"
+                    fromto="0 -0.075 -0.04 0.045 -0.03 -0.04" material="skin"/>
+              <geom name="torso_jaw_right" class="visual" type="capsule" size="0.022"
+                    fromto="0 -0.075 -0.04 -0.045 -0.03 -0.04" material="skin"/>
+              <geom name="torso_hair" class="visual" type="ellipsoid" size="0.08 0.095 0.06"
+                    pos="0 0.0 0.13" rgba="0.2 0.13 0.08 1"/>
+              <geom name="torso_skull_collision" class="collision" type="ellipsoid"
+                    size="0.075 0.095 0.105" pos="0 -0.015 0.08"/>
+              <geom name="torso_chin_collision" class="collision" type="capsule" size="0.022"
+                    fromto="0 -0.075 -0.04 0.045 -0.03 -0.04"/>
+            </body>
+          </body>
+
+          <!--
+            The violin: frame at the tail end of the body on the plane of the top, x toward
+            the scroll, y toward the G string side, z out of the top. Held forward-left with
+            the tail on the left collarbone under the jaw: yaw -61 deg (the scroll 61 deg
+            left of straight ahead), pitch 20.5 deg (scroll up), roll 18.5 deg about its long
+            axis (the E side down, toward the player's right). The pose was chosen so that
+            the right arm reaches the whole hair on every string within its AAOS ranges
+            (README.md). Dimensions of a full-size (4/4) violin: README.md.
+          -->
+          <body name="violin" pos="0.048 -0.05 0.05"
+                xyaxes="0.4541 -0.8192 0.3502 0.7755 0.5569 0.2972" gravcomp="1">
+            <inertial pos="0.2 0 -0.02" mass="0.45" diaginertia="0.0003 0.005 0.005"/>
+            <!-- Body 356 mm: lower bout 205 mm, C-bouts 110 mm, upper bout 166 mm wide;
+                 ribs 30 mm plus arching: 48 mm from top to back at the centre. -->
+            <geom name="violin_body" class="visual" type="ellipsoid" size="0.095 0.1025 0.024"
+                  pos="0.09 0 -0.024" material="varnish"/>
+            <geom name="violin_waist" class="visual" type="box" size="0.05 0.055 0.02"
+                  pos="0.178 0 -0.022" material="varnish"/>
+            <geom name="violin_upper_bout" class="visual" type="ellipsoid"
+                  size="0.085 0.083 0.023" pos="0.271 0 -0.024" material="varnish"/>
+            <!-- Neck and fingerboard: 270 mm board ending 58 mm short of the bridge. -->
+            <geom name="violin_neck" class="visual" type="capsule" size="0.011"
+                  fromto="0.35 0 0.003 0.49 0 0.001" material="maple"/>
+            <geom name="violin_fingerboard" class="visual" type="box" size="0.135 0.0165 0.004"
+                  pos="0.354 0 0.0178" euler="0 0.033 0" material="ebony"/>
+            <geom name="violin_scroll" class="visual" type="box" size="0.035 0.011 0.014"
+                  pos="0.526 0 0.006" material="maple"/>
+            <geom name="violin_scroll_volute" class="visual" type="sphere" size="0.02"
+                  pos="0.57 0 0.01" material="maple"/>
+            <!-- Bridge 161 mm from the tail end (body stop 195 mm); crowned at 33 mm. -->
+            <geom name="violin_bridge" class="visual" type="box" size="0.0015 0.021 0.0142"
+                  pos="0.161 0 0.0142" material="maple"/>
+            <geom name="violin_tailpiece" class="visual" type="box" size="0.055 0.018 0.004"
+                  pos="0.075 0 0.009" material="ebony"/>
+            <!-- Centre-mounted chinrest over the tailpiece, overhanging the tail end. -->
+            <geom name="violin_chinrest" class="visual" type="ellipsoid" size="0.035 0.04 0.008"
+                  pos="0.015 -0.011 0.008" material="ebony"/>
+            <geom name="violin_body_collision" class="collision" type="ellipsoid"
+                  size="0.095 0.1025 0.024" pos="0.09 0 -0.024"/>
+            <geom name="violin_waist_collision" class="collision" type="box"
+                  size="0.05 0.055 0.02" pos="0.178 0 -0.022"/>
+            <geom name="violin_upper_bout_collision" class="collision" type="ellipsoid"
+                  size="0.085 0.083 0.023" pos="0.271 0 -0.024"/>
+            <geom name="violin_fingerboard_collision" class="collision" type="box"
+                  size="0.135 0.0165 0.004" pos="0.354 0 0.0178" euler="0 0.033 0"/>
+            <geom name="violin_neck_collision" class="collision" type="capsule" size="0.011"
+                  fromto="0.35 0 0.003 0.49 0 0.001"/>
+            <geom name="violin_scroll_collision" class="collision" type="box"
+                  size="0.045 0.02 0.02" pos="0.54 0 0.008"/>
+            <geom name="violin_chinrest_collision" class="collision" type="ellipsoid"
+                  size="0.035 0.04 0.008" pos="0.015 -0.011 0.008"/>
+            <!--
+              Strings, nut (x = 0.489) to bridge (x = 0.161): 328 mm vibrating length.
+              Bridge: 11.5 mm spacing on an arc of radius 36.8 mm through the 33 mm crown
+              (D, A at 32.55 mm, G, E at 28.71 mm). Nut: 5.5 mm spacing on the 42 mm
+              fingerboard radius, 18 mm above the top (D, A 17.91 mm, G, E 17.19 mm).
+              Radii: G 0.40, D 0.35, A 0.30, E 0.13 mm.
+            -->
+            <geom name="string_G" class="string" size="0.0004"
+                  fromto="0.489 0.00825 0.01719 0.161 0.01725 0.02871"/>
+            <geom name="string_D" class="string" size="0.00035"
+                  fromto="0.489 0.00275 0.01791 0.161 0.00575 0.03255"/>
+            <geom name="string_A" class="string" size="0.0003"
+                  fromto="0.489 -0.00275 0.01791 0.161 -0.00575 0.03255"/>
+            <geom name="string_E" class="string" size="0.00013"
+                  fromto="0.489 -0.00825 0.01719 0.161 -0.01725 0.02871"/>
+            <site name="string_G_nut" pos="0.489 0.00825 0.01719" size="0.001"/>
+            <site name="string_G_bridge" pos="0.161 0.01725 0.02871" size="0.001"/>
+            <site name="string_D_nut" pos="0.489 0.00275 0.01791" size="0.001"/>
+            <site name="string_D_bridge" pos="0.161 0.00575 0.03255" size="0.001"/>
+            <site name="string_A_nut" pos="0.489 -0.00275 0.01791" size="0.001"/>
+            <site name="string_A_bridge" pos="0.161 -0.00575 0.03255" size="0.001"/>
+            <site name="string_E_nut" pos="0.489 -0.00825 0.01719" size="0.001"/>
+            <site name="string_E_bridge" pos="0.161 -0.01725 0.02871" size="0.001"/>
+          </body>
+
+          <!-- Right arm. Shoulder joint centres 0.108 H either side of the midline (Winter's
+               biacromial width 0.259 H less ~4 cm to each joint centre). -->
+          <body name="r_upper_arm" pos="-0.189 0 0" gravcomp="1">
+            <!-- Upper arm 0.028 M, CoM 0.436 L, radius of gyration 0.322 L (L = 0.186 H). -->
+            <inertial pos="0 0 -0.1419" mass="1.96" diaginertia="0.0215 0.0215 0.002"/>
+            <joint name="r_shoulder_flex" class="shoulder_flex" axis="-1 0 0"/>
+            <joint name="r_shoulder_abd" class="shoulder_abd" axis="0 1 0"/>
+            <joint name="r_shoulder_rot" class="shoulder_rot" axis="0 0 1"/>
+            <site name="right_shoulder" pos="0 0 0"/>
+            <geom name="right_arm_deltoid" class="visual" type="sphere" size="0.052"
+                  material="right_arm"/>
+            <geom name="right_arm_upper" class="visual" type="capsule" size="0.042"
+                  fromto="0 0 0 0 0 -0.3255" material="right_arm"/>
+            <geom name="right_arm_upper_collision" class="collision" type="capsule" size="0.04"
+                  fromto="0 0 -0.04 0 0 -0.3255"/>
+            <!-- Elbow at 0.186 H = 0.3255 m. -->
+            <body name="r_forearm" pos="0 0 -0.3255" gravcomp="1">
+              <!-- Forearm 0.016 M, CoM 0.430 L, radius of gyration 0.303 L (L = 0.146 H). -->
+              <inertial pos="0 0 -0.1099" mass="1.12" diaginertia="0.0067 0.0067 0.0007"/>
+              <joint name="r_elbow_flex" class="elbow_flex" axis="-1 0 0"/>
+              <joint name="r_forearm_pro" class="forearm_pro" axis="0 0 1"/>
+              <site name="right_elbow" pos="0 0 0"/>
+              <geom name="right_arm_forearm" class="visual" type="capsule" size="0.034"
+                    fromto="0 0 0 0 0 -0.2555" material="right_arm"/>
+              <geom name="right_arm_forearm_collision" class="collision" type="capsule"
+                    size="0.032" fromto="0 0 -0.03 0 0 -0.2555"/>
+              <!-- Wrist at 0.146 H = 0.2555 m. -->
+              <body name="r_hand" pos="0 0 -0.2555" gravcomp="1">
+                <!-- Hand 0.006 M, CoM 0.506 L, radius of gyration 0.297 L (L = 0.108 H). -->
+                <inertial pos="0 0 -0.0956" mass="0.42" diaginertia="0.0013 0.0013 0.0003"/>
+                <joint name="r_wrist_flex" class="wrist_flex" axis="0 -1 0"/>
+                <joint name="r_wrist_dev" class="wrist_dev" axis="-1 0 0"/>
+                <site name="right_wrist" pos="0 0 0"/>
+                <!-- Hand frame: fingers along -z, palm toward +x, thumb toward -y. -->
+                <geom name="right_arm_palm" class="visual" type="ellipsoid" size="0.017 0.045 0.055"
+                      pos="0 0 -0.05" material="skin"/>
+                <geom name="right_arm_fingers" class="visual" type="capsule" size="0.011"
+                      fromto="0.012 0 -0.1 0.035 0 -0.135" material="skin"/>
+                <geom name="right_arm_thumb" class="visual" type="capsule" size="0.01"
+                      fromto="0.01 -0.035 -0.03 0.03 -0.045 -0.075" material="skin"/>
+                <geom name="right_arm_hand_collision" class="collision" type="box"
+                      size="0.013 0.042 0.06" pos="0 0 -0.06"/>
+                <!--
+                  The bow, held at its frog across the fingers, hair on the palm side. Bow
+                  frame: x along the stick from the frog end to the tip, z from the hair to
+                  the stick. The stick runs toward the thumb side (-y), 12 deg toward the
+                  fingertips, and leaves the hand between thumb and index, 49 deg out of the
+                  palm plane; the grip point, 0.06 m along the stick, lies 8 cm from the wrist
+                  on the palm side. This hold lets the 7 arm joints carry the whole hair along
+                  every string (the fingers' own bowing motion is not modelled).
+                -->
+                <body name="bow" pos="0.0733 0.0385 -0.0718"
+                      xyaxes="-0.7547 -0.6417 -0.1364 0 -0.2079 0.9781" gravcomp="1">
+                  <!-- 60 g, balance point 0.24 m from the frog end. -->
+                  <inertial pos="0.24 0 0.0" mass="0.06" diaginertia="0.000003 0.0028 0.0028"/>
+                  <site name="bow_frog" pos="0 0 0" size="0.003"/>
+                  <site name="bow_tip" pos="0.75 0 0" size="0.003"/>
+                  <!-- Hair 650 mm, from the frog (0.07 m) to the head (0.72 m), 14 mm below
+                       the stick; ribbon 10 mm wide, 0.5 mm thick. -->
+                  <site name="bow_hair_frog" pos="0.07 0 -0.014" size="0.002"/>
+                  <site name="bow_hair_tip" pos="0.72 0 -0.014" size="0.002"/>
+                  <geom name="bow_stick" class="visual" type="capsule" size="0.0042"
+                        fromto="0 0 0 0.75 0 0" material="pernambuco"/>
+                  <geom name="bow_frog_block" class="visual" type="box" size="0.025 0.0065 0.008"
+                        pos="0.045 0 -0.008" material="ebony"/>
+                  <geom name="bow_head" class="visual" type="box" size="0.012 0.004 0.008"
+                        pos="0.732 0 -0.007" material="pernambuco"/>
+                  <geom name="bow_hair" class="visual" type="box" size="0.325 0.005 0.00025"
+                        pos="0.395 0 -0.014" material="horsehair"/>
+                  <geom name="bow_stick_collision" class="collision" type="capsule"
+                        size="0.0042" fromto="0.03 0 0 0.75 0 0"/>
+                  <geom name="bow_frog_collision" class="collision" type="box"
+                        size="0.025 0.0065 0.008" pos="0.045 0 -0.008"/>
+                </body>
+              </body>
+            </body>
+          </body>
+
+          <!-- Left arm: the mirror image of the right (axes mirrored, same ranges). -->
+          <body name="l_upper_arm" pos="0.189 0 0" gravcomp="1">
+            <inertial pos="0 0 -0.1419" mass="1.96" diaginertia="0.0215 0.0215 0.002"/>
+            <joint name="l_shoulder_flex" class="shoulder_flex" axis="-1 0 0"/>
+            <joint name="l_shoulder_abd" class="shoulder_abd" axis="0 -1 0"/>
+            <joint name="l_shoulder_rot" class="shoulder_rot" axis="0 0 -1"/>
+            <site name="left_shoulder" pos="0 0 0"/>
+            <geom name="left_arm_deltoid" class="visual" type="sphere" size="0.052"
+                  material="left_arm"/>
+            <geom name="left_arm_upper" class="visual" type="capsule" size="0.042"
+                  fromto="0 0 0 0 0 -0.3255" material="left_arm"/>
+            <geom name="left_arm_upper_collision" class="collision" type="capsule" size="0.04"
+                  fromto="0 0 -0.04 0 0 -0.3255"/>
+            <body name="l_forearm" pos="0 0 -0.3255" gravcomp="1">
+              <inertial pos="0 0 -0.1099" mass="1.12" diaginertia="0.0067 0.0067 0.0007"/>
+              <joint name="l_elbow_flex" class="elbow_flex" axis="-1 0 0"/>
+              <joint name="l_forearm_pro" class="forearm_pro" axis="0 0 -1"/>
+              <site name="left_elbow" pos="0 0 0"/>
+              <geom name="left_arm_forearm" class="visual" type="capsule" size="0.034"
+                    fromto="0 0 0 0 0 -0.2555" material="left_arm"/>
+              <geom name="left_arm_forearm_collision" class="collision" type="capsule"
+                    size="0.032" fromto="0 0 -0.03 0 0 -0.2555"/>
+              <body name="l_hand" pos="0 0 -0.2555" gravcomp="1">
+                <inertial pos="0 0 -0.0956" mass="0.42" diaginertia="0.0013 0.0013 0.0003"/>
+                <joint name="l_wrist_flex" class="wrist_flex" axis="0 1 0"/>
+                <joint name="l_wrist_dev" class="wrist_dev" axis="-1 0 0"/>
+                <site name="left_wrist" pos="0 0 0"/>
+                <!-- Hand frame: fingers along -z, palm toward -x, thumb toward -y. -->
+                <geom name="left_arm_palm" class="visual" type="ellipsoid" size="0.017 0.045 0.055"
+                      pos="0 0 -0.05" material="skin"/>
+                <geom name="left_arm_fingers" class="visual" type="capsule" size="0.009"
+                      fromto="-0.008 0 -0.1 -0.03 -0.005 -0.16" material="skin"/>
+                <geom name="left_arm_thumb" class="visual" type="capsule" size="0.01"
+                      fromto="-0.01 -0.035 -0.03 -0.03 -0.045 -0.075" material="skin"/>
+                <geom name="left_arm_hand_collision" class="collision" type="box"
+                      size="0.013 0.042 0.05" pos="0 0 -0.05"/>
+                <!-- Tip of the stopping (curved) finger. -->
+                <site name="left_finger" pos="-0.03 -0.005 -0.168" size="0.004"/>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <position name="spine_flex" joint="spine_flex" class="spine"/>
+    <position name="spine_bend" joint="spine_bend" class="spine"/>
+    <position name="spine_twist" joint="spine_twist" class="spine"/>
+    <position name="neck_flex" joint="neck_flex" class="neck"/>
+    <position name="neck_tilt" joint="neck_tilt" class="neck"/>
+    <position name="neck_turn" joint="neck_turn" class="neck"/>
+    <position name="r_shoulder_flex" joint="r_shoulder_flex" class="shoulder"/>
+    <position name="r_shoulder_abd" joint="r_shoulder_abd" class="shoulder"/>
+    <position name="r_shoulder_rot" joint="r_shoulder_rot" class="shoulder"/>
+    <position name="r_elbow_flex" joint="r_elbow_flex" class="elbow"/>
+    <position name="r_forearm_pro" joint="r_forearm_pro" class="wrist"/>
+    <position name="r_wrist_flex" joint="r_wrist_flex" class="wrist"/>
+    <position name="r_wrist_dev" joint="r_wrist_dev" class="wrist"/>
+    <position name="l_shoulder_flex" joint="l_shoulder_flex" class="shoulder"/>
+    <position name="l_shoulder_abd" joint="l_shoulder_abd" class="shoulder"/>
+    <position name="l_shoulder_rot" joint="l_shoulder_rot" class="shoulder"/>
+    <position name="l_elbow_flex" joint="l_elbow_flex" class="elbow"/>
+    <position name="l_forearm_pro" joint="l_forearm_pro" class="wrist"/>
+    <position name="l_wrist_flex" joint="l_wrist_flex" class="wrist"/>
+    <position name="l_wrist_dev" joint="l_wrist_dev" class="wrist"/>
+  </actuator>
+
+  <keyframe>
+    <!-- Playing position: the bow's hair at mid-length on the A string 30 mm from the
+         bridge, the left first finger stopping the A string (B4), the jaw on the chinrest.
+         Solved with sim.ik from the bowing frame of sim.bow. Order: spine (3), neck (3),
+         right arm (7), left arm (7). -->
+    <key name="home"
+         qpos="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9559 0.4318 0.5446 1.9772 1.0236
+               0.6599 0.0333 1.0091 0.3779 0.0677 1.7162 -1.2512 -0.0195 -0.0324"
+         ctrl="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9559 0.4318 0.5446 1.9772 1.0236
+               0.6599 0.0333 1.0091 0.3779 0.0677 1.7162 -1.2512 -0.0195 -0.0324"/>
+  </keyframe>
+</mujoco>

@@ -1,0 +1,283 @@
+"""Kinematic validity of a motion on the MuJoCo violinist: joint limits, bone lengths,
+bow-string contact and interpenetration of body parts.
+
+A motion is a pose sequence ``qpos`` (T, nq); the skeleton is read from the body's sites, the
+contact from :func:`sim.bow.bow_contact`, penetration from ``mj_geomDistance`` between the
+collision geoms (class ``collision``) of different parts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco
+
+from models.errors import ViolinistError
+from models.skeleton import BONE_NAMES, JOINT_NAMES, bone_lengths
+from sim.body import geom_part
+from sim.bow import STRINGS, bow_contact
+
+LIMIT_TOLERANCE_DEG = 1.0
+"""A joint counts as beyond its range when it passes a limit by more than this (degrees)."""
+PENETRATION_DEPTH = 0.001
+"""Interpenetration deeper than this (m) counts."""
+MAX_BONE_STD = 1e-4
+""":func:`passes` threshold on the largest per-bone length std (m)."""
+MIN_CONTACT_RATIO = 0.95
+""":func:`passes` threshold on the bow-string contact ratio."""
+COLLISION_GROUP = 3
+"""Geom group of the collision class."""
+
+INTENDED_CONTACTS: tuple[tuple[str, str], ...] = (
+    ("torso_chin", "violin"),          # the chin holds the violin on the chinrest
+    ("torso_chest", "violin"),         # the violin rests on the left collarbone
+    ("left_arm_hand", "violin"),       # the left hand holds the neck and stops the strings
+    ("right_arm_hand", "bow"),         # the right hand holds the bow
+)
+"""Geom-name prefix pairs whose overlap is part of playing, not a penetration (hair on the
+strings is not among the collision geoms at all)."""
+
+
+class ChecksError(ViolinistError):
+    """Input to the kinematic checks that does not fit the model (shapes, annotations)."""
+
+
+def kinematic_report(model: mujoco.MjModel, qpos: np.ndarray, *,
+                     string: np.ndarray | None = None,
+                     sounding: np.ndarray | None = None) -> dict:
+    """Check a motion ``qpos`` (T, nq).
+
+    ``string`` (T,) annotates the string(s) each frame should sound: names ``"A"``, ``"DA"``
+    for a double stop, ``""`` for none; or indices 0-3 into ``STRINGS`` with -1 for none.
+    ``sounding`` (T,) bool marks the frames where a note sounds (default: frames with a
+    string). Keys of the result: ``frames``; ``limit_violations`` (frame-joint pairs beyond
+    range by more than 1 degree), ``worst_limit_excess_deg``, ``worst_limit_joint``;
+    ``bone_length_std`` (bone name -> m), ``max_bone_length_std``; ``sounding_frames``,
+    ``contact_ratio`` (sounding frames whose hair touches all their annotated strings),
+    ``clean_contact_ratio`` (touching exactly those), both None without ``string``;
+    ``penetration_frames``, ``worst_penetration`` (m), ``penetrating_pairs`` (names).
+    """
+    qpos = np.asarray(qpos, dtype=np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq or len(qpos) == 0:
+        raise ChecksError(f"qpos must have shape (T>0, {model.nq}), got {qpos.shape}")
+    if not np.all(np.isfinite(qpos)):
+        raise ChecksError("qpos contains NaN or inf")
+    T = len(qpos)
+    wanted = _string_sets(string, T) if string is not None else None
+    if sounding is None:
+        sounding_mask = (np.array([bool(s) for s in wanted]) if wanted is not None
+                         else np.zeros(T, dtype=bool))
+    else:
+        sounding_mask = np.asarray(sounding, dtype=bool).reshape(-1)
+        if sounding_mask.shape != (T,):
+            raise ChecksError(f"sounding must have shape ({T},), got {sounding_mask.shape}")
+
+    report: dict = {"frames": T}
+    report.update(_limit_report(model, qpos))
+
+    data = mujoco.MjData(model)
+    site_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in JOINT_NAMES]
+    pairs = penetration_pairs(model)
+    skeleton = np.empty((T, len(JOINT_NAMES), 3))
+    touched_all = touched_exact = 0
+    penetration_frames = 0
+    worst = 0.0
+    bad_pairs: set[str] = set()
+    fromto = np.zeros(6)
+    for t in range(T):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        skeleton[t] = data.site_xpos[site_ids]
+        if wanted is not None and sounding_mask[t] and wanted[t]:
+            touched = set(bow_contact(model, data).strings)
+            touched_all += wanted[t] <= touched
+            touched_exact += wanted[t] == touched
+        frame_bad = False
+        for g1, g2 in _near_pairs(data, pairs, model.geom_rbound):
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, 0.01, fromto)
+            if dist < -PENETRATION_DEPTH:
+                frame_bad = True
+                worst = max(worst, -dist)
+                bad_pairs.add(f"{model.geom(g1).name}|{model.geom(g2).name}")
+        penetration_frames += frame_bad
+
+    std = bone_lengths(skeleton).std(axis=0)
+    report["bone_length_std"] = {name: float(s) for name, s in zip(BONE_NAMES, std)}
+    report["max_bone_length_std"] = float(std.max())
+    n_sounding = int(sum(1 for t in range(T) if sounding_mask[t] and wanted is not None
+                         and wanted[t]))
+    report["sounding_frames"] = n_sounding
+    if wanted is None:
+        report["contact_ratio"] = report["clean_contact_ratio"] = None
+    else:
+        report["contact_ratio"] = touched_all / n_sounding if n_sounding else 1.0
+        report["clean_contact_ratio"] = touched_exact / n_sounding if n_sounding else 1.0
+    report["penetration_frames"] = penetration_frames
+    report["worst_penetration"] = worst
+    report["penetrating_pairs"] = sorted(bad_pairs)
+    return report
+
+
+def passes(report: dict) -> bool:
+    """True when a report has no joint-limit violation, every bone's length std is below
+    1e-4 m and (when measured) the bow-string contact ratio is at least 0.95."""
+    if report["limit_violations"] != 0:
+        return False
+    if report["max_bone_length_std"] >= MAX_BONE_STD:
+        return False
+    ratio = report.get("contact_ratio")
+    return ratio is None or ratio >= MIN_CONTACT_RATIO
+
+
+def penetration_pairs(model: mujoco.MjModel) -> np.ndarray:
+    """(P, 2) geom ids of the collision-geom pairs checked for penetration: different parts,
+    bodies not parent and child, not an intended contact."""
+    geoms = [g for g in range(model.ngeom) if model.geom_group[g] == COLLISION_GROUP]
+    names = {g: model.geom(g).name for g in geoms}
+    parts = {g: geom_part(names[g]) for g in geoms}
+    out = []
+    for i, g1 in enumerate(geoms):
+        for g2 in geoms[i + 1:]:
+            if not parts[g1] or not parts[g2] or parts[g1] == parts[g2]:
+                continue
+            b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
+            if b1 == b2 or model.body_parentid[b1] == b2 or model.body_parentid[b2] == b1:
+                continue
+            if _intended(names[g1], names[g2]):
+                continue
+            out.append((g1, g2))
+    return np.array(out, dtype=int).reshape(-1, 2)
+
+
+# --- helpers ------------------------------------------------------------------------------
+def _intended(a: str, b: str) -> bool:
+    for p, q in INTENDED_CONTACTS:
+        if (a.startswith(p) and b.startswith(q)) or (a.startswith(q) and b.startswith(p)):
+            return True
+    return False
+
+
+def _near_pairs(data: mujoco.MjData, pairs: np.ndarray, rbound: np.ndarray):
+    """Pairs whose bounding spheres overlap in ``data``'s current kinematics."""
+    if len(pairs) == 0:
+        return pairs
+    centres = data.geom_xpos
+    gap = np.linalg.norm(centres[pairs[:, 0]] - centres[pairs[:, 1]], axis=1)
+    return pairs[gap < rbound[pairs[:, 0]] + rbound[pairs[:, 1]]]
+
+
+def _limit_report(model: mujoco.MjModel, qpos: np.ndarray) -> dict:
+    limited = [j for j in range(model.njnt) if model.jnt_limited[j]
+               and int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE),
+                                              int(mujoco.mjtJoint.mjJNT_SLIDE))]
+    if not limited:
+        return {"limit_violations": 0, "worst_limit_excess_deg": 0.0, "worst_limit_joint": None}
+    adr = model.jnt_qposadr[limited]
+    q = qpos[:, adr]
+    lo, hi = model.jnt_range[limited, 0], model.jnt_range[limited, 1]
+    excess = np.degrees(np.maximum(lo - q, q - hi))  # (T, J), > 0 beyond range
+    bad = excess > LIMIT_TOLERANCE_DEG
+    worst_idx = np.unravel_index(int(np.argmax(excess)), excess.shape)
+    worst = float(max(excess[worst_idx], 0.0))
+    return {
+        "limit_violations": int(bad.sum()),
+        "worst_limit_excess_deg": worst,
+        "worst_limit_joint": model.joint(limited[worst_idx[1]]).name if worst > 0 else None,
+    }
+
+
+def _string_sets(string: np.ndarray | Sequence, T: int) -> list[frozenset[str]]:
+    arr = np.asarray(string).reshape(-1)
+    if arr.shape != (T,):
+        raise ChecksError(f"string annotation must have shape ({T},), got {arr.shape}")
+    out = []
+    for value in arr:
+        if isinstance(value, (str, np.str_)):
+            letters = frozenset(str(value))
+            if not letters <= set(STRINGS):
+                raise ChecksError(f"unknown string annotation {value!r}; use letters of {STRINGS}")
+        else:
+            idx = int(value)
+            if idx == -1:
+                letters = frozenset()
+            elif 0 <= idx < len(STRINGS):
+                letters = frozenset(STRINGS[idx])
+            else:
+                raise ChecksError(f"string index {idx} is not -1 or 0..{len(STRINGS) - 1}")
+        out.append(letters)
+    return out
+
+
+REACH_STEP = 0.05
+"""Step along the hair (fraction of its length) of :func:`bow_reach`'s sweep."""
+REACH_POSITION_ERROR = 0.02
+"""Largest error of the contact point along the hair (fraction of its length) for a bow
+position to count as reached."""
+REACH_BRIDGE_ERROR = 0.005
+"""Largest error (m) of the contact point's distance from the bridge."""
+
+
+def bow_reach(violinist, strings: Sequence[str] = STRINGS, *,
+              bridge_distance: float | None = None,
+              step: float = REACH_STEP) -> dict[str, dict]:
+    """Sweep the bowing point along the hair on each string with the right arm alone.
+
+    From the home pose the hair is placed at position 0.5 by IK (:func:`sim.bow.bow_targets`),
+    then moved in steps of ``step`` toward the frog (0) and the tip (1), each solve warm-started
+    from the last. A position is reached when :func:`sim.bow.bow_contact` reports exactly that
+    string, touched within 0.02 of the position along the hair and 5 mm of the bridge
+    distance, and the pose is within the joint limits. Returns per string: ``low``/``high`` (the reached interval around 0.5),
+    ``positions``, ``reached`` (bool per position), ``penetrations`` (positions whose pose
+    interpenetrates body parts), and ``poses`` (qpos per position).
+    """
+    from sim.body import RIGHT_ARM_JOINTS
+    from sim.bow import BOW_TARGET_WEIGHTS, DEFAULT_BRIDGE_DISTANCE, bow_targets
+    from sim.ik import solve_ik
+
+    distance = DEFAULT_BRIDGE_DISTANCE if bridge_distance is None else bridge_distance
+    model = violinist.model
+    data = mujoco.MjData(model)
+    n = int(round(0.5 / step))
+    positions = np.round(np.linspace(0.0, 1.0, 2 * n + 1), 6)
+    out: dict[str, dict] = {}
+    for string in strings:
+        reached = np.zeros(len(positions), dtype=bool)
+        poses = np.zeros((len(positions), model.nq))
+        for order in (range(n, -1, -1), range(n, len(positions))):
+            q = violinist.home_qpos()
+            for k in order:
+                data.qpos[:] = q
+                mujoco.mj_kinematics(model, data)
+                targets = bow_targets(model, data, string, positions[k], distance)
+                result = solve_ik(model, q, targets, RIGHT_ARM_JOINTS,
+                                  weights=BOW_TARGET_WEIGHTS, max_steps=200)
+                q = result.qpos
+                data.qpos[:] = q
+                mujoco.mj_kinematics(model, data)
+                contact = bow_contact(model, data)
+                reached[k] = (contact.strings == (string,)
+                              and abs(contact.position - positions[k]) <= REACH_POSITION_ERROR
+                              and abs(contact.bridge_distance - distance) <= REACH_BRIDGE_ERROR)
+                poses[k] = q
+        report = kinematic_report(model, poses)
+        penetrating = [float(p) for p, q in zip(positions, poses)
+                       if kinematic_report(model, q[None])["penetration_frames"]]
+        reached &= report["limit_violations"] == 0
+        low = high = n
+        while low > 0 and reached[low - 1]:
+            low -= 1
+        while high < len(positions) - 1 and reached[high + 1]:
+            high += 1
+        ok = bool(reached[n])
+        out[string] = {
+            "low": float(positions[low]) if ok else None,
+            "high": float(positions[high]) if ok else None,
+            "positions": positions,
+            "reached": reached,
+            "penetrations": penetrating,
+            "poses": poses,
+        }
+    return out

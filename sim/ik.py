@@ -1,0 +1,240 @@
+"""Inverse kinematics: damped least squares on site Jacobians, within the joint limits.
+
+The step solves ``(J^T W J + damping I) dq = J^T W e`` for the chosen joints (the method of
+dm_control's ``utils/inverse_kinematics.py``), then keeps the pose in range with a limit-aware
+projection: ``q + dq`` is clamped into each joint's range, and the joints the clamp stopped at a
+limit are frozen while the step is solved again for the others (at most one pass per joint),
+so the remaining joints make up for the blocked ones instead of stalling.
+
+Every function works on its own MjData: the caller's ``qpos`` and MjData are never modified.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco
+
+from models.errors import ViolinistError
+from models.skeleton import JOINT_INDEX, JOINT_NAMES, ROOT, validate_joints
+from sim.body import ALL_JOINTS, Violinist
+
+MAX_UPDATE_NORM = 0.5
+"""Largest joint step per iteration (rad): keeps the linearisation honest on big moves."""
+TRACK_STEPS = 8
+"""Iterations per frame in :func:`track_sites` (warm-started from the previous frame)."""
+FIRST_FRAME_STEPS = 200
+"""Iterations for the first frame of a track, which may start far from the targets."""
+
+RETARGET_SITES: tuple[str, ...] = tuple(
+    name for name in JOINT_NAMES
+    if name not in ("hip", "right_hip", "right_knee", "left_hip", "left_knee")
+)
+"""Skeleton joints that the body's joints can move (the pelvis and legs are fixed)."""
+
+
+class IKError(ViolinistError):
+    """An IK request that cannot be set up (unknown site or joint, bad target shape)."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """``qpos`` (nq,) the solved pose; ``err_norm`` metres, the norm of the stacked site
+    errors; ``steps`` iterations run; ``success`` when ``err_norm`` fell below ``tol``."""
+
+    qpos: np.ndarray
+    err_norm: float
+    steps: int
+    success: bool
+
+
+class _Problem:
+    """Index bookkeeping and scratch arrays shared by the solvers."""
+
+    def __init__(self, model: mujoco.MjModel, sites: Sequence[str], joints: Sequence[str],
+                 weights: Mapping[str, float] | None) -> None:
+        if not sites:
+            raise IKError("no target sites")
+        if not joints:
+            raise IKError("no joints to move")
+        self.model = model
+        self.site_ids = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, s, "site")
+                                  for s in sites])
+        joint_ids = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint") for j in joints]
+        for j, jid in zip(joints, joint_ids):
+            if int(model.jnt_type[jid]) not in (int(mujoco.mjtJoint.mjJNT_HINGE),
+                                                int(mujoco.mjtJoint.mjJNT_SLIDE)):
+                raise IKError(f"joint {j!r} is not a hinge or slide joint")
+        self.qadr = model.jnt_qposadr[joint_ids].astype(int)
+        self.dadr = model.jnt_dofadr[joint_ids].astype(int)
+        limited = model.jnt_limited[joint_ids].astype(bool)
+        rng = model.jnt_range[joint_ids]
+        self.lower = np.where(limited, rng[:, 0], -np.inf)
+        self.upper = np.where(limited, rng[:, 1], np.inf)
+        weights = dict(weights or {})
+        unknown = set(weights) - set(sites)
+        if unknown:
+            raise IKError(f"weights for sites that have no target: {sorted(unknown)}")
+        w = np.array([float(weights.get(s, 1.0)) for s in sites])
+        if np.any(w <= 0) or not np.all(np.isfinite(w)):
+            raise IKError("site weights must be finite and > 0")
+        self.row_weight = np.repeat(np.sqrt(w), 3)
+        self.jac = np.zeros((3, model.nv))
+        self.J = np.zeros((3 * len(sites), len(joints)))
+
+    def error(self, data: mujoco.MjData, targets: np.ndarray) -> np.ndarray:
+        """(3S,) target minus site position, after kinematics on ``data``."""
+        return (targets - data.site_xpos[self.site_ids]).reshape(-1)
+
+    def jacobian(self, data: mujoco.MjData) -> np.ndarray:
+        for k, sid in enumerate(self.site_ids):
+            mujoco.mj_jacSite(self.model, data, self.jac, None, int(sid))
+            self.J[3 * k:3 * k + 3] = self.jac[:, self.dadr]
+        return self.J
+
+    def step(self, data: mujoco.MjData, targets: np.ndarray, damping: float,
+             max_iter: int, tol: float) -> tuple[float, int]:
+        """Iterate in place on ``data.qpos``; returns (err_norm, steps)."""
+        model = self.model
+        q = data.qpos
+        _kinematics(model, data)
+        err = self.error(data, targets)
+        err_norm = float(np.linalg.norm(err))
+        steps = 0
+        n = len(self.qadr)
+        while err_norm >= tol and steps < max_iter:
+            steps += 1
+            J = self.jacobian(data) * self.row_weight[:, None]
+            e = err * self.row_weight
+            q_old = q[self.qadr].copy()
+            delta = np.zeros(n)          # the step, frozen joints included
+            free = np.ones(n, dtype=bool)
+            for _ in range(n):
+                Jf = J[:, free]
+                hess = Jf.T @ Jf
+                hess[np.diag_indices_from(hess)] += damping
+                residual = e - J[:, ~free] @ delta[~free]
+                dq = np.linalg.solve(hess, Jf.T @ residual)
+                norm = float(np.linalg.norm(dq))
+                if norm > MAX_UPDATE_NORM:
+                    dq *= MAX_UPDATE_NORM / norm
+                delta[free] = dq
+                proposed = q_old + delta
+                clamped = np.clip(proposed, self.lower, self.upper)
+                blocked = free & (clamped != proposed)
+                if not blocked.any():
+                    break
+                # Freeze the joints that hit a limit there and re-solve for the others.
+                delta[blocked] = clamped[blocked] - q_old[blocked]
+                free &= ~blocked
+                if not free.any():
+                    break
+            q[self.qadr] = np.clip(q_old + delta, self.lower, self.upper)
+            _kinematics(model, data)
+            err = self.error(data, targets)
+            err_norm = float(np.linalg.norm(err))
+            if float(np.abs(q[self.qadr] - q_old).max()) < 1e-12:
+                break  # every joint that could help is at a limit: no further progress
+        return err_norm, steps
+
+
+def solve_ik(model: mujoco.MjModel, qpos0: np.ndarray, targets: Mapping[str, np.ndarray],
+             joints: Sequence[str], *, tol: float = 1e-4, max_steps: int = 100,
+             damping: float = 1e-3, weights: Mapping[str, float] | None = None) -> IKResult:
+    """Move ``joints`` from pose ``qpos0`` (nq,) so that each named site reaches its world
+    target (3,) metres; other joints keep their ``qpos0`` values.
+
+    ``weights`` (per site, default 1) weigh the sites' errors; ``err_norm`` is unweighted.
+    """
+    sites = list(targets)
+    problem = _Problem(model, sites, joints, weights)
+    goal = _targets_array(targets, sites)
+    data = mujoco.MjData(model)
+    data.qpos[:] = _check_qpos(model, qpos0)
+    err_norm, steps = problem.step(data, goal, damping, max_steps, tol)
+    return IKResult(qpos=data.qpos.copy(), err_norm=err_norm, steps=steps,
+                    success=bool(err_norm < tol))
+
+
+def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
+                joints: Sequence[str], qpos0: np.ndarray, *, tol: float = 1e-4,
+                steps_per_frame: int = TRACK_STEPS, first_frame_steps: int = FIRST_FRAME_STEPS,
+                damping: float = 1e-3,
+                weights: Mapping[str, float] | None = None) -> np.ndarray:
+    """Follow site trajectories ``targets[site]`` (T, 3) metres frame by frame.
+
+    Each frame starts from the previous frame's solution (the first from ``qpos0``) and runs
+    at most ``steps_per_frame`` iterations. Returns poses (T, nq).
+    """
+    sites = list(targets)
+    problem = _Problem(model, sites, joints, weights)
+    paths = [np.asarray(targets[s], dtype=np.float64) for s in sites]
+    T = len(paths[0])
+    for s, p in zip(sites, paths):
+        if p.ndim != 2 or p.shape != (T, 3):
+            raise IKError(f"target path for {s!r} must have shape ({T}, 3), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise IKError(f"target path for {s!r} contains NaN or inf")
+    if T == 0:
+        raise IKError("target paths have no frames")
+    goal = np.stack(paths, axis=1)  # (T, S, 3)
+    data = mujoco.MjData(model)
+    data.qpos[:] = _check_qpos(model, qpos0)
+    out = np.empty((T, model.nq))
+    for t in range(T):
+        problem.step(data, goal[t], damping, first_frame_steps if t == 0 else steps_per_frame,
+                     tol)
+        out[t] = data.qpos
+    return out
+
+
+def retarget_skeleton(violinist: Violinist, joints: np.ndarray, *,
+                      qpos0: np.ndarray | None = None,
+                      joint_names: Sequence[str] = ALL_JOINTS,
+                      steps_per_frame: int = 20) -> np.ndarray:
+    """Fit the whole body (torso, neck, both arms) to a skeleton (T, 15, 3) metres.
+
+    The skeleton is translated frame by frame so that its hip lies on the body's hip, then
+    the body's skeleton sites track it (:func:`track_sites`, from ``qpos0``, by default the
+    home pose). Returns poses (T, nq).
+    """
+    joints = validate_joints(joints).astype(np.float64)
+    model = violinist.model
+    start = violinist.home_qpos() if qpos0 is None else _check_qpos(model, qpos0)
+    body_hip = violinist.site_positions(start, ["hip"])[0]
+    aligned = joints - joints[:, ROOT:ROOT + 1, :] + body_hip
+    targets = {name: aligned[:, JOINT_INDEX[name]] for name in RETARGET_SITES}
+    return track_sites(model, targets, joint_names, start, steps_per_frame=steps_per_frame)
+
+
+# --- helpers ------------------------------------------------------------------------------
+def _kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, label: str) -> int:
+    idx = mujoco.mj_name2id(model, kind, name)
+    if idx < 0:
+        raise IKError(f"the model has no {label} named {name!r}")
+    return int(idx)
+
+
+def _targets_array(targets: Mapping[str, np.ndarray], sites: list[str]) -> np.ndarray:
+    goal = np.array([np.asarray(targets[s], dtype=np.float64).reshape(-1) for s in sites])
+    if goal.shape != (len(sites), 3):
+        raise IKError(f"each target must be a 3-vector, got shape {goal.shape[1:]}")
+    if not np.all(np.isfinite(goal)):
+        raise IKError("targets contain NaN or inf")
+    return goal
+
+
+def _check_qpos(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    qpos = np.asarray(qpos, dtype=np.float64)
+    if qpos.shape != (model.nq,):
+        raise IKError(f"qpos must have shape ({model.nq},), got {qpos.shape}")
+    return qpos.copy()

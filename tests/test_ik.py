@@ -1,0 +1,183 @@
+"""Damped-least-squares IK within joint limits: reach, limits, tracking, retargeting."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+import sim  # noqa: F401
+import mujoco
+
+from models.errors import SkeletonError
+from models.skeleton import JOINT_INDEX
+from sim.body import ALL_JOINTS, LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS, Violinist
+from sim.ik import IKError, RETARGET_SITES, retarget_skeleton, solve_ik, track_sites
+
+
+@pytest.fixture(scope="module")
+def violinist() -> Violinist:
+    return Violinist()
+
+
+def _arm_pose(violinist: Violinist, degrees: dict[str, float]) -> np.ndarray:
+    q = violinist.home_qpos()
+    for name, deg in degrees.items():
+        q[violinist.qpos_address(name)] = np.radians(deg)
+    return q
+
+
+def test_reaches_a_reachable_target_without_mutating_input(violinist: Violinist) -> None:
+    model = violinist.model
+    # A target made by the arm itself is reachable by construction.
+    goal_pose = _arm_pose(violinist, {"r_shoulder_flex": 50, "r_shoulder_abd": 20,
+                                      "r_elbow_flex": 70, "r_wrist_flex": 10})
+    target = violinist.site_positions(goal_pose, ["right_wrist"])[0]
+    start = violinist.home_qpos()
+    before = start.copy()
+    shared = mujoco.MjData(model)
+    shared_before = shared.qpos.copy()
+    result = solve_ik(model, start, {"right_wrist": target}, RIGHT_ARM_JOINTS)
+    assert result.success and result.err_norm < 1e-4 and 0 < result.steps <= 100
+    np.testing.assert_array_equal(start, before)
+    np.testing.assert_array_equal(shared.qpos, shared_before)
+    reached = violinist.site_positions(result.qpos, ["right_wrist"])[0]
+    assert np.linalg.norm(reached - target) < 1e-4
+    # Only the chosen joints move.
+    others = np.setdiff1d(np.arange(model.nq), violinist.qpos_addresses(RIGHT_ARM_JOINTS))
+    np.testing.assert_array_equal(result.qpos[others], start[others])
+
+
+def test_two_sites_with_weights(violinist: Violinist) -> None:
+    goal_pose = _arm_pose(violinist, {"l_shoulder_flex": 70, "l_elbow_flex": 100,
+                                      "l_forearm_pro": -40})
+    targets = dict(zip(["left_elbow", "left_finger"],
+                       violinist.site_positions(goal_pose, ["left_elbow", "left_finger"])))
+    result = solve_ik(violinist.model, violinist.home_qpos(), targets, LEFT_ARM_JOINTS,
+                      weights={"left_elbow": 2.0}, max_steps=200)
+    assert result.success, result
+
+
+def test_out_of_range_target_stops_at_a_joint_limit(violinist: Violinist) -> None:
+    model = violinist.model
+    # Straight down and far below the hand: the elbow wants to extend past 0 degrees.
+    start = _arm_pose(violinist, {"r_shoulder_flex": 0, "r_shoulder_abd": 0,
+                                  "r_shoulder_rot": 0, "r_elbow_flex": 30})
+    shoulder = violinist.site_positions(start, ["right_shoulder"])[0]
+    target = shoulder + np.array([0.0, 0.0, -1.5])
+    result = solve_ik(model, start, {"right_wrist": target},
+                      ["r_elbow_flex"], max_steps=50)
+    assert not result.success
+    elbow = result.qpos[violinist.qpos_address("r_elbow_flex")]
+    assert elbow == pytest.approx(0.0, abs=1e-9)          # at its limit, not beyond
+    assert result.err_norm == pytest.approx(1.5 - 0.3255 - 0.2555, abs=1e-3)
+    # The whole arm, pulled far away, never leaves its ranges.
+    result = solve_ik(model, start, {"right_wrist": shoulder + [-2.0, -2.0, 2.0]},
+                      RIGHT_ARM_JOINTS, max_steps=100)
+    q = result.qpos[violinist.qpos_addresses(RIGHT_ARM_JOINTS)]
+    lo, hi = violinist.joint_ranges(RIGHT_ARM_JOINTS).T
+    assert not result.success
+    assert np.all(q >= lo) and np.all(q <= hi)
+    assert np.any(np.isclose(q, lo) | np.isclose(q, hi))
+
+
+def test_bad_requests_raise(violinist: Violinist) -> None:
+    model, q = violinist.model, violinist.home_qpos()
+    with pytest.raises(IKError):
+        solve_ik(model, q, {"right_ankle": np.zeros(3)}, RIGHT_ARM_JOINTS)
+    with pytest.raises(IKError):
+        solve_ik(model, q, {"right_wrist": np.zeros(3)}, ["r_knee"])
+    with pytest.raises(IKError):
+        solve_ik(model, q, {"right_wrist": np.zeros(2)}, RIGHT_ARM_JOINTS)
+    with pytest.raises(IKError):
+        solve_ik(model, q, {"right_wrist": np.full(3, np.nan)}, RIGHT_ARM_JOINTS)
+    with pytest.raises(IKError):
+        solve_ik(model, q[:5], {"right_wrist": np.zeros(3)}, RIGHT_ARM_JOINTS)
+    with pytest.raises(IKError):
+        solve_ik(model, q, {}, RIGHT_ARM_JOINTS)
+    with pytest.raises(IKError):
+        solve_ik(model, q, {"right_wrist": np.zeros(3)}, RIGHT_ARM_JOINTS,
+                 weights={"right_wrist": -1.0})
+    with pytest.raises(IKError):
+        track_sites(model, {"right_wrist": np.zeros((4, 2))}, RIGHT_ARM_JOINTS, q)
+
+
+def _circle_path(violinist: Violinist, frames: int) -> np.ndarray:
+    """A smooth 6 cm circle of the right wrist around its home position, (frames, 3)."""
+    centre = violinist.site_positions(violinist.home_qpos(), ["right_wrist"])[0]
+    phase = np.linspace(0.0, 2.0 * np.pi, frames)
+    return centre + 0.06 * np.stack([np.cos(phase) - 1.0, np.sin(phase), 0.3 * np.sin(phase)], 1)
+
+
+def test_track_sites_follows_a_smooth_path(violinist: Violinist) -> None:
+    path = _circle_path(violinist, 90)
+    qpos = track_sites(violinist.model, {"right_wrist": path}, RIGHT_ARM_JOINTS,
+                       violinist.home_qpos())
+    assert qpos.shape == (90, violinist.model.nq)
+    reached = violinist.skeleton_sequence(qpos)[:, JOINT_INDEX["right_wrist"]]
+    assert np.abs(reached - path).max() < 1e-3
+    # Warm-started: consecutive poses stay close (no flips between IK branches).
+    step = np.abs(np.diff(qpos, axis=0)).max()
+    assert step < np.radians(10)
+
+
+def test_track_sites_is_fast_for_one_arm(violinist: Violinist) -> None:
+    frames = 300
+    path = _circle_path(violinist, frames)
+    start = time.perf_counter()
+    track_sites(violinist.model, {"right_wrist": path}, RIGHT_ARM_JOINTS, violinist.home_qpos())
+    rate = frames / (time.perf_counter() - start)
+    assert rate > 300, f"{rate:.0f} frames/s"
+
+
+def test_retarget_recovers_a_pose_read_from_the_body(violinist: Violinist) -> None:
+    rng = np.random.default_rng(0)
+    home = violinist.home_qpos()
+    frames = 12
+    drift = np.cumsum(rng.normal(scale=0.02, size=(frames, home.size)), axis=0)
+    qpos = home + drift
+    lo, hi = violinist.model.jnt_range.T
+    qpos = np.clip(qpos, lo, hi)
+    joints = violinist.skeleton_sequence(qpos)
+    # The same skeleton anywhere in the room: retargeting aligns the hips first.
+    moved = joints + np.array([0.4, -1.0, 0.2], dtype=np.float32)
+    fitted = retarget_skeleton(violinist, moved)
+    assert fitted.shape == (frames, violinist.model.nq)
+    recovered = violinist.skeleton_sequence(fitted)
+    idx = [JOINT_INDEX[name] for name in RETARGET_SITES]
+    error = np.linalg.norm(recovered[:, idx] - joints[:, idx], axis=-1)
+    assert error.max() < 0.005
+    with pytest.raises(SkeletonError):
+        retarget_skeleton(violinist, np.zeros((3, 14, 3)))
+
+
+def test_retarget_moves_every_body_joint(violinist: Violinist) -> None:
+    assert len(ALL_JOINTS) == 20
+    home = violinist.home_qpos()
+    q = home.copy()
+    q[violinist.qpos_address("spine_twist")] += 0.1
+    q[violinist.qpos_address("neck_turn")] -= 0.1
+    q[violinist.qpos_address("l_elbow_flex")] -= 0.2
+    fitted = retarget_skeleton(violinist, violinist.skeleton(q)[None])
+    for name in ("spine_twist", "neck_turn", "l_elbow_flex"):
+        adr = violinist.qpos_address(name)
+        assert fitted[0, adr] == pytest.approx(q[adr], abs=0.02)
+
+
+@pytest.mark.parametrize("string", ["G", "D", "A", "E"])
+def test_left_fingertip_stops_every_string_from_the_nut_to_a_third(
+        violinist: Violinist, string: str) -> None:
+    from sim.bow import string_point
+
+    model = violinist.model
+    q = violinist.home_qpos()
+    data = violinist.forward(q)
+    for fraction in (0.0, 1.0 / 6.0, 1.0 / 3.0):
+        target = string_point(model, data, string, fraction)
+        result = solve_ik(model, q, {"left_finger": target}, LEFT_ARM_JOINTS, max_steps=200)
+        assert result.success, (string, fraction, result.err_norm)
+        lo, hi = violinist.joint_ranges(LEFT_ARM_JOINTS).T
+        arm = result.qpos[violinist.qpos_addresses(LEFT_ARM_JOINTS)]
+        assert np.all(arm >= lo) and np.all(arm <= hi)
+        q = result.qpos
