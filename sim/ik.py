@@ -195,19 +195,20 @@ def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
 def retarget_skeleton(violinist: Violinist, joints: np.ndarray, *,
                       qpos0: np.ndarray | None = None,
                       joint_names: Sequence[str] = ALL_JOINTS,
+                      sites: Sequence[str] = RETARGET_SITES,
                       steps_per_frame: int = 20) -> np.ndarray:
     """Fit the whole body (torso, neck, both arms) to a skeleton (T, 15, 3) metres.
 
     The skeleton is translated frame by frame so that its hip lies on the body's hip, then
-    the body's skeleton sites track it (:func:`track_sites`, from ``qpos0``, by default the
-    home pose). Returns poses (T, nq).
+    the body's skeleton ``sites`` track it (:func:`track_sites`, from ``qpos0``, by default the
+    home pose) by moving ``joint_names``. Returns poses (T, nq).
     """
     joints = validate_joints(joints).astype(np.float64)
     model = violinist.model
     start = violinist.home_qpos() if qpos0 is None else _check_qpos(model, qpos0)
     body_hip = violinist.site_positions(start, ["hip"])[0]
     aligned = joints - joints[:, ROOT:ROOT + 1, :] + body_hip
-    targets = {name: aligned[:, JOINT_INDEX[name]] for name in RETARGET_SITES}
+    targets = {name: aligned[:, JOINT_INDEX[name]] for name in sites}
     return track_sites(model, targets, joint_names, start, steps_per_frame=steps_per_frame)
 
 

@@ -1,0 +1,83 @@
+"""``violinist animate AUDIO``: a violin recording -> a video of the violinist playing it."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "violin recording -> video of a violinist playing it (and skeleton exports)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("audio", type=Path, help="recording (wav, flac, mp3, ogg, opus, ...)")
+    parser.add_argument("-o", "--output", type=Path, default=None,
+                        help="video to write (.mp4); default out/<audio name>.mp4 unless "
+                             "--export is given alone")
+    parser.add_argument("--export", type=Path, default=None,
+                        help="skeleton export: .npz (joints, fps, joint_names), .json or .bvh")
+    parser.add_argument("--keyframes", type=Path, default=None,
+                        help="also write a PNG strip of key frames")
+    parser.add_argument("--no-refine", action="store_true",
+                        help="raw A2B motion on the body (no DDPG refinement)")
+    parser.add_argument("--compare", action="store_true",
+                        help="A2B and A2B-DDPG side by side (as the seed's Figure 1)")
+    parser.add_argument("--camera", default="front", help="camera name (front, side)")
+    parser.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels")
+    parser.add_argument("--preset", default="figure", choices=("figure", "natural"),
+                        help="colours: figure (torso green, left arm blue, right arm red) "
+                             "or natural")
+    parser.add_argument("--no-shadows", action="store_true", help="render without shadows")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="A2B checkpoint (default: the shipped one)")
+    parser.add_argument("--policy", type=Path, default=None,
+                        help="DDPG policy checkpoint (default: the shipped one)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--timings", type=Path, default=None,
+                        help="write seconds per stage as JSON (used by the benchmark)")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480); one-line error otherwise."""
+    from models.errors import ViolinistError
+
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ViolinistError(f"--size must look like 640x480, got {text!r}") from None
+    if width < 16 or height < 16 or width % 2 or height % 2:
+        raise ViolinistError(f"--size must be even numbers of at least 16 pixels, got {text!r}")
+    return width, height
+
+
+def run(args: argparse.Namespace) -> int:
+    from violinist.pipeline import AnimateOptions, animate
+
+    width, height = parse_size(args.size)
+    output = args.output
+    if output is None and args.export is None:
+        output = Path("out") / (args.audio.stem + ".mp4")
+        output.parent.mkdir(exist_ok=True)
+    options = AnimateOptions(
+        refine=not args.no_refine, compare=args.compare, camera=args.camera, width=width,
+        height=height, preset=args.preset, shadows=not args.no_shadows,
+        a2b_checkpoint=args.checkpoint, ddpg_checkpoint=args.policy, seed=args.seed,
+        progress=not args.no_progress)
+    analysis = animate(args.audio, output=output, export=args.export,
+                       keyframes=args.keyframes, options=options)
+    if args.timings is not None:
+        import json
+
+        from violinist.export import _atomic_text
+
+        _atomic_text(args.timings, json.dumps({"frames": analysis.frames,
+                                               "audio_s": analysis.n_samples / 44_100,
+                                               **analysis.timings}))
+    seconds = analysis.n_samples / 44_100
+    print(f"{analysis.frames} frames ({seconds:.1f} s of audio), "
+          f"{'refined' if analysis.refined else 'raw A2B'} motion")
+    for label, path in (("video", output), ("export", args.export),
+                        ("key frames", args.keyframes)):
+        if path is not None:
+            print(f"{label}: {path}")
+    return 0

@@ -1,0 +1,156 @@
+"""``violinist bench``: speed and memory of every stage for 3 minutes of audio, each beside
+the bare floor it is built on, measured in the same run (medians; ratios are what to compare
+across machines: these are shared and noisy).
+
+Rows: decode, features (vs bare librosa MFCC), A2B (vs a bare torch LSTM), performer, refine
+(vs a bare mj_step loop of the same substeps), render + encode (vs a bare Renderer.render
+loop), DDPG training throughput; then the whole ``violinist animate`` in a child process:
+wall time per stage, real-time factor and peak memory, for 3 minutes and (export only) for
+30 minutes of audio.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "speed and memory benchmark table (3 minutes of audio; stage vs bare floor)"
+BENCH_SECONDS = 180.0
+LONG_SECONDS = 1800.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seconds", type=float, default=BENCH_SECONDS,
+                        help="length of the benchmark recording (default 180)")
+    parser.add_argument("--quick", action="store_true",
+                        help="skip the full animate and 30-minute runs")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
+    parser.add_argument("--work-dir", type=Path, default=Path("out/bench"))
+
+
+def _bench_audio(path: Path, seconds: float) -> Path:
+    """A synthesized recording of ``seconds``: the built-in excerpt played again and again."""
+    from models.excerpts import builtin_excerpt
+    from models.notes import Note
+    from sim.synth import synthesize, write_wav
+
+    base = builtin_excerpt("bwv1004")
+    period = max(n.offset for n in base) + 0.5
+    notes: list[Note] = []
+    k = 0
+    while k * period < seconds:
+        notes += [Note(n.onset + k * period, n.offset + k * period, n.pitch, n.velocity)
+                  for n in base if n.offset + k * period <= seconds - 0.2]
+        k += 1
+    audio = synthesize(notes, seed=0)[: int(seconds * 44_100)]
+    return write_wav(path, audio)
+
+
+def _child(argv: list[str]) -> tuple[float, float, int]:
+    """Run a command; return (wall s, peak RSS MiB, exit code)."""
+    import os
+    import subprocess
+    import time
+
+    start = time.perf_counter()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return time.perf_counter() - start, usage.ru_maxrss / 1024.0, proc.returncode
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    import numpy as np
+
+    from models.a2b import a2b_bench
+    from models.features import features_bench
+    from policies.rollout import rollout_bench
+    from sim.body import load_model
+    from sim.performer import performer_bench
+    from sim.render import render_bench
+    from violinist.export import _atomic_text
+
+    seconds = args.seconds
+    frames = int(seconds * 30)
+    work = args.work_dir
+    work.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+
+    def row(stage, value, unit, floor_name="", floor_value=None, target=""):
+        ratio = (value / floor_value) if floor_value else None
+        rows.append({"stage": stage, "value": value, "unit": unit, "floor": floor_name,
+                     "floor_value": floor_value, "ratio": ratio, "target": target})
+
+    f = features_bench(seconds=seconds)
+    row("decode (wav)", f["decode_s"], "s")
+    row("features", f["features_s"], "s", "librosa.feature.mfcc", f["librosa_mfcc_s"],
+        "< 1 s, <= 2x floor")
+    a = a2b_bench(frames=frames)
+    row("A2B inference", a["a2b_s"], "s", "bare torch LSTM", a["bare_lstm_s"],
+        "< 0.5 s, <= 1.5x floor")
+    p = performer_bench(seconds=min(seconds, 60.0))
+    row("performer", p["frames_per_s"], "frames/s", target=">= 300 frames/s")
+    r = rollout_bench(frames=frames)
+    row("refine (DDPG rollout)", r["rollout_s"], "s", "bare mj_step loop", r["bare_step_s"],
+        "<= 2 s, <= 2x floor")
+    row("DDPG training", r["train_steps_per_s"], "env steps/s")
+    model = load_model()
+    g = render_bench(model, seconds=3.0)
+    row("render, shadow map 1024", g["render_fps_shadows"], "fps")
+    row("render, shadows off", g["render_fps_no_shadows"], "fps")
+    row("render + encode, shadows", g["render_encode_fps_shadows"], "fps",
+        "bare Renderer.render", g["render_fps_shadows"], ">= 30 fps")
+    row("render + encode, no shadows", g["render_encode_fps_no_shadows"], "fps",
+        "bare Renderer.render", g["render_fps_no_shadows"])
+
+    if not args.quick:
+        wav = _bench_audio(work / "bench.wav", seconds)
+        timings = work / "timings.json"
+        cmd = [sys.executable, "-m", "violinist", "animate", str(wav), "-o",
+               str(work / "bench.mp4"), "--no-progress", "--timings", str(timings)]
+        wall, rss, code = _child(cmd)
+        if code != 0:
+            print(f"violinist bench: animate exited {code}", file=sys.stderr)
+            return code
+        t = json.loads(timings.read_text())
+        analysis = sum(t.get(k, 0.0) for k in ("decode", "features", "a2b", "retarget",
+                                                "refine"))
+        for stage in ("decode", "features", "a2b", "retarget", "refine", "render"):
+            row(f"animate: {stage}", t.get(stage, float("nan")), "s")
+        row("animate: analysis (decode..refine)", analysis, "s", "audio length", seconds,
+            "<= 0.01x (>= 100x real time)")
+        row("animate: whole command", wall, "s", "audio length", seconds, "<= 1x real time")
+        row("animate: peak memory", rss, "MiB", target="<= 2048 MiB")
+        long_wav = _bench_audio(work / "long.wav", LONG_SECONDS)
+        cmd = [sys.executable, "-m", "violinist", "animate", str(long_wav), "--export",
+               str(work / "long.npz"), "--no-progress", "--timings", str(work / "long.json")]
+        wall, rss, code = _child(cmd)
+        row(f"animate --export, {LONG_SECONDS / 60:.0f} min: wall", wall, "s", "audio length",
+            LONG_SECONDS)
+        row(f"animate --export, {LONG_SECONDS / 60:.0f} min: peak memory", rss, "MiB",
+            target="<= 2048 MiB")
+
+    print(format_rows(rows, seconds))
+    if args.json is not None:
+        _atomic_text(args.json, json.dumps(rows, indent=2, default=float))
+    del np
+    return 0
+
+
+def format_rows(rows: list[dict], seconds: float) -> str:
+    """The benchmark rows as a Markdown table."""
+    def num(v):
+        if v is None:
+            return "-"
+        return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+
+    lines = [f"violinist bench: {seconds:.0f} s of audio ({int(seconds * 30)} frames)", "",
+             "| stage | measured | unit | floor | floor measured | ratio | target |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        lines.append(f"| {r['stage']} | {num(r['value'])} | {r['unit']} | {r['floor'] or '-'} | "
+                     f"{num(r['floor_value'])} | {num(r['ratio'])} | {r['target'] or '-'} |")
+    return "\n".join(lines)

@@ -1,0 +1,214 @@
+"""``violinist train a2b``: train the audio-to-body LSTM on dataset folders (or Kao & Su's
+``train.pkl``), validating on held-out pieces and never touching the excluded (test) pieces;
+writes the checkpoint and its manifest (JSON beside it)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "train the A2B audio-to-body LSTM on dataset folders (split by piece)"
+DEFAULT_OUT = Path("assets/checkpoints/a2b.pt")
+DEFAULT_SEED = 0
+MANIFEST_VERSION = 1
+FEATURE_CACHE = Path(".cache") / "a2b-features"
+"""Feature cache, relative to the repository root."""
+KAO_SU_TRAIN_PIECE = "kao-su-train"
+KAO_SU_VAL_PIECE = "kao-su-val"
+"""Piece names given to Kao & Su's training and validation rows (their file names no pieces)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from models.a2b import A2BConfig
+    from models.a2b_train import TrainConfig
+
+    net, train = A2BConfig(), TrainConfig()
+    parser.add_argument("--data", type=Path, action="append", default=[], metavar="DIR",
+                        help="dataset folder of paired audio and motion (repeatable)")
+    parser.add_argument("--kao-su", type=Path, default=None, metavar="PATH",
+                        help="also train on Kao & Su's train.pkl (its 'val' rows validate)")
+    parser.add_argument("--val-piece", action="append", default=[], metavar="P",
+                        help="piece to validate on (repeatable; default: chosen by --seed)")
+    parser.add_argument("--exclude-piece", action="append", default=[], metavar="P",
+                        help="piece never used, e.g. the held-out test piece (repeatable)")
+    parser.add_argument("--epochs", type=int, default=train.max_epochs,
+                        help=f"most epochs (early stopping on validation; default "
+                             f"{train.max_epochs})")
+    parser.add_argument("--patience", type=int, default=train.patience,
+                        help=f"epochs without a better validation loss before stopping "
+                             f"(default {train.patience})")
+    parser.add_argument("--hidden", type=int, default=net.hidden,
+                        help=f"LSTM hidden units (default {net.hidden})")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
+                        help=f"checkpoint file (default {DEFAULT_OUT}); the manifest goes to "
+                             "the same name with .json")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _folder_sequences(folders: list[Path], cache_dir: Path, progress: bool):
+    """(sequences, {folder: sorted pieces}) of every dataset folder."""
+    from tqdm import tqdm
+
+    from models.a2b_train import sequences_from_folder
+
+    sequences, pieces = [], {}
+    for folder in tqdm(folders, desc="features", unit="folder", disable=not progress,
+                       leave=False):
+        found = sequences_from_folder(folder, cache_dir=cache_dir)
+        sequences += found
+        pieces[str(folder)] = sorted({s.piece for s in found})
+    return sequences, pieces
+
+
+def _kao_su_sequences(path: Path):
+    """Kao & Su's train.pkl -> (train sequences, validation sequences), one piece each."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from models.a2b_train import sequences_from_kao_su
+    from models.datasets import load_kao_su_train
+
+    data = load_kao_su_train(path)
+    out = []
+    for part, piece in ((data.train, KAO_SU_TRAIN_PIECE), (data.val, KAO_SU_VAL_PIECE)):
+        if len(part) == 0:
+            out.append([])
+            continue
+        lengths = part.lengths
+        longest = int(lengths.max())
+        aud = np.zeros((len(part), longest, part.features[0].shape[1]), np.float32)
+        keypoints = np.zeros((len(part), longest, 45), np.float32)
+        for i, (f, k) in enumerate(zip(part.features, part.keypoints)):
+            aud[i, :len(f)] = f
+            keypoints[i, :len(k)] = k.reshape(len(k), 45)
+        rows = sequences_from_kao_su({"aud": aud, "keypoints": keypoints, "seq_len": lengths},
+                                     pieces=[piece] * len(part))
+        out.append([replace(s, name=f"{piece}-{i:03d}") for i, s in enumerate(rows)])
+    return out[0], out[1]
+
+
+def select_sequences(sequences, *, val_pieces: list[str], exclude_pieces: list[str], seed: int,
+                     default_val: list[str] | None = None):
+    """Drop excluded pieces, then split by piece -> (train, val).
+
+    ``val_pieces`` (named) win over ``default_val`` (e.g. Kao & Su's validation rows), which
+    win over a seeded choice. Raises DatasetError for a named piece that is not in the data.
+    """
+    from models.a2b_train import split_by_piece
+    from models.errors import DatasetError
+
+    if not sequences:
+        raise DatasetError("the dataset is empty: no sequences to train on")
+    known = {s.piece for s in sequences}
+    for label, names in (("--exclude-piece", exclude_pieces), ("--val-piece", val_pieces)):
+        unknown = sorted(set(names) - known)
+        if unknown:
+            raise DatasetError(f"{label}: no such piece in the data: {', '.join(unknown)} "
+                               f"(pieces: {', '.join(sorted(known))})")
+    both = sorted(set(val_pieces) & set(exclude_pieces))
+    if both:
+        raise DatasetError(f"pieces both validated on and excluded: {', '.join(both)}")
+    kept = [s for s in sequences if s.piece not in set(exclude_pieces)]
+    chosen = val_pieces or [p for p in (default_val or []) if p in {s.piece for s in kept}]
+    return split_by_piece(kept, seed=seed, val_pieces=chosen or None)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import shlex
+    import sys
+    import time
+
+    import torch
+
+    from models.a2b import A2BConfig, save_checkpoint
+    from models.a2b_train import TrainConfig, train_a2b
+    from models.datasets import REPO_ROOT
+    from models.errors import DatasetError
+
+    torch.set_num_threads(1)
+    if not args.data and args.kao_su is None:
+        raise DatasetError("no training data: give --data DIR (repeatable) or --kao-su PATH")
+    for name in ("epochs", "patience", "hidden"):
+        if getattr(args, name) < 1:
+            raise DatasetError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    for folder in args.data:
+        if not folder.is_dir():
+            raise DatasetError(f"no dataset folder at {folder}")
+    progress = not args.no_progress
+
+    started = time.perf_counter()
+    sequences, folder_pieces = _folder_sequences(args.data, REPO_ROOT / FEATURE_CACHE, progress)
+    default_val: list[str] = []
+    if args.kao_su is not None:
+        kao_train, kao_val = _kao_su_sequences(args.kao_su)
+        sequences += kao_train + kao_val
+        if kao_val:
+            default_val.append(KAO_SU_VAL_PIECE)
+    train, val = select_sequences(sequences, val_pieces=args.val_piece,
+                                  exclude_pieces=args.exclude_piece, seed=args.seed,
+                                  default_val=default_val)
+    load_s = time.perf_counter() - started
+
+    config = TrainConfig(net=A2BConfig(hidden=args.hidden), max_epochs=args.epochs,
+                         patience=args.patience, seed=args.seed)
+    started = time.perf_counter()
+    model, history = train_a2b(train, val, config, progress=progress)
+    train_s = time.perf_counter() - started
+
+    train_pieces = sorted({s.piece for s in train})
+    val_pieces = sorted({s.piece for s in val})
+    data = {
+        "folders": [{"path": path, "pieces": pieces} for path, pieces in folder_pieces.items()],
+        "kao_su": str(args.kao_su) if args.kao_su is not None else None,
+        "train_pieces": train_pieces,
+        "val_pieces": val_pieces,
+        "excluded_pieces": sorted(set(args.exclude_piece)),
+        "train_sequences": len(train),
+        "val_sequences": len(val),
+        "train_frames": int(sum(len(s) for s in train)),
+        "val_frames": int(sum(len(s) for s in val)),
+    }
+    summary = history.to_dict()
+    metrics = {
+        "best_val_loss": summary["best_val_loss"],
+        "baseline_val_loss": summary["baseline_val_loss"],
+        "best_epoch": summary["best_epoch"],
+        "epochs": len(history.val_loss),
+        "n_pca": summary["n_pca"],
+        "explained_variance_ratio": summary["explained_variance_ratio"],
+        "stopped_early": summary["stopped_early"],
+        "load_seconds": load_s,
+        "train_seconds": train_s,
+        "history": {"train_loss": summary["train_loss"], "val_loss": summary["val_loss"]},
+    }
+    manifest = {
+        "version": MANIFEST_VERSION,
+        "data": data,
+        "held_out_piece": data["excluded_pieces"][0] if data["excluded_pieces"] else None,
+        "command": "violinist " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "metrics": metrics,
+        "seed": args.seed,
+        "train_config": {"hidden": args.hidden, "max_epochs": args.epochs,
+                         "patience": args.patience},
+    }
+    out = save_checkpoint(model, args.out, manifest)
+    _write_json(out.with_suffix(".json"), manifest)
+    print(f"wrote {out} and {out.with_suffix('.json').name}: {len(train)} training sequences "
+          f"({', '.join(train_pieces)}), validation on {', '.join(val_pieces)}")
+    print(f"  best val loss {metrics['best_val_loss']:.4g} (mean pose "
+          f"{metrics['baseline_val_loss']:.4g}) at epoch {metrics['best_epoch'] + 1} of "
+          f"{metrics['epochs']}; {metrics['n_pca']} PCA components; {train_s:.0f} s")
+    return 0
+
+
+def _write_json(path: Path, document: dict) -> None:
+    """Write ``document`` as indented JSON to a temporary name, then rename it to ``path``."""
+    import json
+    import os
+
+    tmp = path.with_name(f".{path.name}.part")
+    tmp.write_text(json.dumps(document, indent=2) + "\n")
+    os.replace(tmp, path)

@@ -1,0 +1,182 @@
+"""``violinist train ddpg``: train the bowing-arm tracker (DDPG, or TD3 with ``--td3``) on the
+ground-truth skeletons of dataset folders, evaluating on held-out pieces; writes the policy, its
+manifest (JSON beside it) and the learning curve (PNG beside it)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "train the DDPG bowing-arm policy on dataset motion (held-out pieces for evaluation)"
+DEFAULT_OUT = Path("assets/checkpoints/ddpg_bowing_arm.pt")
+DEFAULT_STEPS = 60_000
+DEFAULT_EVAL_EVERY = 5_000
+DEFAULT_EVAL_EPISODES = 6
+MANIFEST_VERSION = 1
+SYNTHETIC_FRAMES = 600
+DEFAULT_BACH = Path("../shared/data/bach-violin")
+"""Frames per synthetic sequence (``--synthetic``)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, action="append", default=[],
+                        help="dataset folder with ground-truth motion (repeatable)")
+    parser.add_argument("--bach", type=Path, nargs="?", const=DEFAULT_BACH, default=None,
+                        metavar="DIR",
+                        help="also train on the performer playing the Bach Violin Dataset's "
+                             f"aligned notes (default {DEFAULT_BACH}); one piece in five is "
+                             "held out for evaluation")
+    parser.add_argument("--styles", type=int, default=2,
+                        help="performer styles (playing habits, shipped body) per recording")
+    parser.add_argument("--synthetic", type=int, default=0, metavar="N",
+                        help="also train on N synthetic bowing sequences of the body's own arm "
+                             "(and hold out a quarter of them when no dataset is given)")
+    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS,
+                        help=f"environment steps (default {DEFAULT_STEPS})")
+    parser.add_argument("--td3", action="store_true", help="TD3 instead of DDPG")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--action-mode", choices=("absolute", "increment"), default="absolute")
+    parser.add_argument("--episode-frames", type=int, default=None,
+                        help="frames per training episode (default: ArmEnvConfig's)")
+    parser.add_argument("--eval-every", type=int, default=DEFAULT_EVAL_EVERY)
+    parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
+                        help=f"policy file (default {DEFAULT_OUT}); .json and .png beside it")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def _dataset_motion(folders: list[Path], seed: int):
+    """(train skeletons, held-out skeletons, description) from dataset folders, split by piece."""
+    from models.datasets import load_dataset, split_by_fraction
+
+    entries = [e for folder in folders for e in load_dataset(folder)]
+    split = split_by_fraction(entries, val_fraction=0.2, test_fraction=0.0, seed=seed)
+    train = [e.load_motion().joints for e in split.train]
+    held = [e.load_motion().joints for e in split.val]
+    pieces = split.pieces()
+    return train, held, {"folders": [str(f) for f in folders],
+                         "train_pieces": sorted(pieces["train"]),
+                         "eval_pieces": sorted(pieces["val"])}
+
+
+class _Played:
+    """A performance as a split item: its piece and its skeleton."""
+
+    def __init__(self, piece: str, joints) -> None:
+        self.piece, self.joints = piece, joints
+
+
+def _performer_motion(root: Path, styles: int, seed: int):
+    """(train, held-out, description): the performer playing every aligned recording under
+    ``root`` in ``styles`` random playing styles on the shipped body, split by piece."""
+    from dataclasses import replace
+
+    from models.datasets import load_bach_violin, split_by_fraction
+    from sim.performer import perform, random_style
+
+    played = []
+    for i, rec in enumerate(load_bach_violin(root)):
+        for k in range(styles):
+            style = replace(random_style(seed + 100 * i + k), body=None)
+            perf = perform(rec.notes, style, seed=seed + k)
+            played.append(_Played(rec.piece, perf.skeleton.joints))
+    split = split_by_fraction(played, val_fraction=0.2, test_fraction=0.0, seed=seed)
+    pieces = split.pieces()
+    return ([p.joints for p in split.train], [p.joints for p in split.val],
+            {"performer": {"bach_violin": str(root), "styles_per_recording": styles,
+                           "train_pieces": sorted(pieces["train"]),
+                           "eval_pieces": sorted(pieces["val"])}})
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import shlex
+    import sys
+    import time
+    from dataclasses import asdict, replace
+
+    import torch
+
+    from models.errors import DatasetError
+    from policies.ddpg import DDPGConfig
+    from policies.ik_baseline import IKRefiner
+    from policies.rollout import refine_right_arm
+    from policies.train import save_learning_curve, save_policy, train_ddpg
+    from sim.arm_env import ArmEnvConfig, BowingArmEnv, synthetic_targets
+
+    torch.set_num_threads(1)
+    if args.steps <= 0:
+        raise DatasetError("--steps must be positive")
+    train, held, data = [], [], {}
+    if args.data:
+        train, held, data = _dataset_motion(args.data, args.seed)
+    if args.bach is not None:
+        more_train, more_held, more = _performer_motion(args.bach, args.styles, args.seed)
+        train, held = train + more_train, held + more_held
+        data.update(more)
+    if args.synthetic > 0:
+        synth = synthetic_targets(args.synthetic, SYNTHETIC_FRAMES, seed=args.seed)
+        if held:
+            train += synth
+        else:
+            n_held = max(1, args.synthetic // 4)
+            train, held = synth[n_held:], synth[:n_held]
+            if not train:
+                raise DatasetError("--synthetic needs at least 2 sequences without --data")
+        data["synthetic_sequences"] = args.synthetic
+        data["synthetic_frames"] = SYNTHETIC_FRAMES
+    if not train or not held:
+        raise DatasetError("no motion to train on: give --data DIR (and/or --synthetic N)")
+
+    env_config = ArmEnvConfig(action_mode=args.action_mode)
+    if args.episode_frames is not None:
+        env_config = replace(env_config, episode_frames=args.episode_frames)
+    shortest = min(len(j) for j in held)
+    eval_config = replace(env_config, episode_frames=min(env_config.episode_frames, shortest - 1))
+    config = DDPGConfig(td3=args.td3, seed=args.seed, normalize_obs=True)
+
+    started = time.perf_counter()
+    agent, history = train_ddpg(
+        lambda: BowingArmEnv(train, config=env_config),
+        config, total_steps=args.steps,
+        eval_env_fn=lambda: BowingArmEnv(held, config=eval_config),
+        eval_every=args.eval_every, eval_episodes=DEFAULT_EVAL_EPISODES,
+        progress=not args.no_progress)
+    train_s = time.perf_counter() - started
+
+    # Whole held-out sequences, through the same rollout the pipeline uses: DDPG vs IK.
+    from policies.rollout import PolicyRefiner
+
+    policy = PolicyRefiner(agent, env_config)
+    metrics: dict[str, float] = {}
+    for name, refiner in (("ddpg" if not args.td3 else "td3", policy), ("ik", IKRefiner())):
+        results = [refine_right_arm(j, refiner, config=env_config) for j in held]
+        metrics[f"{name}_wrist_error_cm"] = float(sum(r.mean_wrist_error_cm for r in results)
+                                                  / len(results))
+        metrics[f"{name}_elbow_error_cm"] = float(sum(r.mean_elbow_error_cm for r in results)
+                                                  / len(results))
+    last = history[-1]
+    metrics["eval_wrist_error_cm"] = last.info_means.get("wrist_error_cm", float("nan"))
+    metrics["eval_elbow_error_cm"] = last.info_means.get("elbow_error_cm", float("nan"))
+    metrics["train_seconds"] = train_s
+    metrics["env_steps_per_s"] = args.steps / train_s
+
+    manifest = {
+        "version": MANIFEST_VERSION,
+        "data": data,
+        "command": "violinist " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "metrics": metrics,
+        "seed": args.seed,
+        "steps": args.steps,
+        "algorithm": "td3" if args.td3 else "ddpg",
+        "env_config": asdict(env_config),
+        "history": [{"step": r.step, "mean_return": r.mean_return, **r.info_means}
+                    for r in history],
+    }
+    out = args.out
+    save_policy(agent, out, manifest)
+    out.with_suffix(".json").write_text(json.dumps(manifest, indent=2) + "\n")
+    save_learning_curve(history, out.with_suffix(".png"))
+    print(f"wrote {out} ({out.with_suffix('.json').name}, {out.with_suffix('.png').name})")
+    for key in sorted(metrics):
+        print(f"  {key}: {metrics[key]:.4g}")
+    return 0
