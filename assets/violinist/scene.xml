@@ -25,9 +25,9 @@
            castshadow="false" diffuse="0.3 0.3 0.3"/>
     <geom name="floor" size="0 0 0.05" type="plane" material="stage" contype="0" conaffinity="0"/>
     <!-- In front of the player (at -y), looking back at them: the whole body. -->
-    <camera name="front" pos="0.15 -2.7 1.15" xyaxes="1 0 0 0 0.1 1" fovy="45"/>
+    <camera name="front" pos="0.02 -2.3 1.3" xyaxes="1 0 0 0 0.05 1" fovy="42"/>
     <!-- From the player's right (-x), looking toward +x. -->
-    <camera name="side" pos="-2.7 -0.25 1.15" xyaxes="0 -1 0 0.1 0 1" fovy="45"/>
+    <camera name="side" pos="-2.2 -0.25 1.3" xyaxes="0 -1 0 0.05 0 1" fovy="42"/>
     <!-- Upper body from the front-right, following the thorax. -->
     <camera name="closeup" pos="-0.55 -1.35 1.55" mode="targetbody" target="thorax" fovy="40"/>
     <!-- Above the right shoulder onto the strings and the bow, following the violin. -->
