@@ -21,7 +21,6 @@ import json
 import math
 import os
 import pickle
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
@@ -31,6 +30,7 @@ import numpy as np
 
 from models.errors import DatasetError, ScoreError, SkeletonError
 from models.features import FEATURE_DIM, load_audio
+from models.io import atomic_path
 from models.notes import Note, validate_notes
 from models.skeleton import NUM_JOINTS, SkeletonSequence
 
@@ -196,15 +196,9 @@ def write_index(folder: str | os.PathLike, entries: Iterable[DatasetEntry]) -> l
     _check_entries(folder, entries)
     document = {"format": INDEX_FORMAT, "version": INDEX_VERSION,
                 "entries": [entry.to_dict() for entry in entries]}
-    fd, tmp = tempfile.mkstemp(prefix=".index.", suffix=".json.part", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(document, fh, indent=1, ensure_ascii=False)
-            fh.write("\n")
-        os.replace(tmp, folder / INDEX_NAME)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(folder / INDEX_NAME) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(document, fh, indent=1, ensure_ascii=False)
+        fh.write("\n")
     return [replace(entry, folder=folder) for entry in entries]
 
 

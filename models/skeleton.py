@@ -8,13 +8,13 @@ Arrays are ``(T, 15, 3)`` float32, metres, z up, the violinist facing -y, at a s
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import SkeletonError
+from models.io import atomic_path
 
 FPS = 30.0
 """Frames per second of every skeleton sequence in the project."""
@@ -156,14 +156,8 @@ class SkeletonSequence:
 def atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """``np.savez`` to a temporary file beside ``path``, then rename: never a half file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz.part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def root_centre(joints: np.ndarray) -> np.ndarray:

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import ViolinistError
+from models.io import atomic_path
 from models.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS, SkeletonSequence, bone_lengths
 
 EXPORT_FORMATS = (".npz", ".json", ".bvh")
@@ -37,17 +37,10 @@ def _atomic_text(path: Path, text: str) -> None:
     if not path.parent.is_dir():
         raise ExportError(f"output folder does not exist: {path.parent}")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".part",
-                                   dir=path.parent)
-    except OSError as exc:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+    except PermissionError as exc:
         raise ExportError(f"cannot write to {path.parent}: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def export_skeleton(sequence: SkeletonSequence, path: str | os.PathLike) -> Path:

@@ -1,0 +1,410 @@
+"""The score-informed performer: hand-made three-note plans played on the MuJoCo violinist
+(bow direction, string levels, contact, left hand), the kinematic checks, determinism and
+styles; the Bach Violin Dataset's recordings (slow) with bow changes against the onsets."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco
+
+from models.errors import ScoreError
+from models.notes import Note
+from models.skeleton import JOINT_NAMES, bone_lengths
+from sim.body import RIGHT_ARM_JOINTS, BodyScale, Violinist
+from sim.bow import STRINGS, bow_contact, bow_targets, string_point, string_segments
+from sim.bowing_plan import plan_bowing
+from sim.checks import kinematic_report, passes
+from sim.performer import (CONTACT_MARGIN, MAX_STRING_STEP, REST_POSITION, STRING_KNOTS,
+                           BowGeometry, FingerGeometry, PerformerError, PerformerStyle,
+                           bow_lift_profile, bow_positions, bow_string_coordinate,
+                           finger_hover_profile, finger_lane, perform, performer_bench,
+                           random_style, repeat_notes, string_names)
+
+FPS = 30
+G3, A4, D4 = 55, 69, 62
+THREE_NOTES = [Note(0.0, 1.0, G3), Note(1.0, 2.0, A4), Note(2.0, 3.0, D4)]
+"""G3 (open G), A4 (open A), D4 (open D): one second each, legato."""
+STOPPED_NOTES = [Note(0.0, 1.0, 59), Note(1.0, 2.0, 72), Note(2.0, 3.0, 66)]
+"""B3 (G string, 4 semitones), C5 (A string, 3), F#4 (D string, 4): the finger stops each."""
+NOTE_FRAMES = [(0, 30), (30, 60), (60, 90)]
+EDGE = 3
+"""Frames at each end of a note left out where a crossing or a finger move may be under way."""
+
+
+def _interior(note: int) -> range:
+    a, b = NOTE_FRAMES[note]
+    return range(a + EDGE, b - EDGE)
+
+
+@pytest.fixture(scope="module")
+def three():
+    return perform(THREE_NOTES, PerformerStyle(), seed=0)
+
+
+@pytest.fixture(scope="module")
+def stopped():
+    return perform(STOPPED_NOTES, PerformerStyle(), seed=0)
+
+
+@pytest.fixture(scope="module")
+def violinist(three) -> Violinist:
+    return Violinist(three.model)
+
+
+def _contacts(performance, violinist: Violinist, frames) -> list:
+    return [bow_contact(performance.model, violinist.forward(performance.qpos[t]))
+            for t in frames]
+
+
+# --- the three-note plan ------------------------------------------------------------------
+def test_plan_and_annotations_of_the_three_notes(three) -> None:
+    T = three.num_frames
+    assert T == 3 * FPS + 15                      # three seconds plus the plan's 0.5 s tail
+    assert three.qpos.shape == (T, three.model.nq)
+    assert three.skeleton.joints.shape == (T, len(JOINT_NAMES), 3)
+    ann = three.skeleton.annotations
+    for key in ("string", "double_stop", "bow_direction", "bow_position", "bow_speed",
+                "sounding", "pitch", "finger_position", "left_string", "qpos"):
+        assert len(ann[key]) == T, key
+    for note, (string, pitch) in enumerate([(0, G3), (2, A4), (1, D4)]):
+        a, b = NOTE_FRAMES[note]
+        assert np.all(ann["string"][a:b] == string)
+        assert np.all(ann["pitch"][a:b] == pitch)
+        assert np.all(ann["sounding"][a:b])
+    assert np.all(ann["string"][90:] == -1) and not ann["sounding"][90:].any()
+    assert not ann["double_stop"].any()
+    assert three.string_names[:90] == ["G"] * 30 + ["A"] * 30 + ["D"] * 30
+
+
+def test_bow_direction_alternates_and_the_bow_moves_that_way(three, violinist) -> None:
+    assert [d for _, _, d in three.plan.strokes] == [1, -1, 1]
+    ann = three.skeleton.annotations
+    for note, direction in enumerate([1, -1, 1]):
+        a, b = NOTE_FRAMES[note]
+        assert np.all(ann["bow_direction"][a:b] == direction)
+        # The measured contact point along the hair moves toward the tip on a down-bow.
+        positions = np.array([c.position for c in _contacts(three, violinist, range(a + 1, b))])
+        steps = np.diff(positions)
+        assert np.all(direction * steps > 0), (note, steps)
+        np.testing.assert_allclose(positions, ann["bow_position"][a + 1:b], atol=0.01)
+
+
+def test_the_bow_hair_stays_on_the_named_string_while_each_note_sounds(three, violinist) -> None:
+    for note, string in enumerate("GAD"):
+        a, b = NOTE_FRAMES[note]
+        for t, contact in zip(range(a, b), _contacts(three, violinist, range(a, b))):
+            assert string in contact.strings, (t, contact.strings)
+        # Away from the crossings the hair touches that string alone.
+        for contact in _contacts(three, violinist, _interior(note)):
+            assert contact.strings == (string,)
+            assert contact.bridge_distance == pytest.approx(0.03, abs=1e-3)
+            assert 75.0 < contact.angle <= 90.0
+
+
+def test_the_right_elbow_rises_for_the_lower_strings(three, violinist) -> None:
+    # The bow plane turns about the strings from the E side to the G side: on the G string
+    # the hair is nearly horizontal and the frog end, the hand and the elbow are highest;
+    # each string toward E tilts the bow up to the left and the right arm sinks (the
+    # violinist's "arm levels"). Measured: G 1.43 m, D 1.33 m, A 1.26 m.
+    elbow = violinist.site_id("right_elbow")
+    height = {}
+    for note, string in enumerate("GAD"):
+        z = [violinist.forward(three.qpos[t]).site_xpos[elbow][2] for t in _interior(note)]
+        height[string] = float(np.mean(z))
+    assert height["G"] > height["D"] + 0.03 > height["A"] + 0.06
+
+
+def test_the_left_fingertip_stops_the_string_at_the_planned_place(stopped) -> None:
+    violinist = Violinist(stopped.model)
+    model = stopped.model
+    finger = violinist.site_id("left_finger")
+    ann = stopped.skeleton.annotations
+    for note, string in enumerate("GAD"):
+        radius = float(model.geom(f"string_{string}").size[0])
+        for t in _interior(note):
+            assert ann["left_string"][t] == STRINGS.index(string)
+            place = float(ann["finger_position"][t])
+            assert 0.1 < place < 0.25
+            data = violinist.forward(stopped.qpos[t])
+            gap = np.linalg.norm(data.site_xpos[finger] - string_point(model, data, string, place))
+            assert gap < radius + 0.5e-3, (t, gap)
+
+
+def test_over_open_strings_the_finger_is_lifted_off(three, violinist) -> None:
+    finger = violinist.site_id("left_finger")
+    lift = three.style.finger_lift_m
+    for t in [15, 45, 75]:
+        data = violinist.forward(three.qpos[t])
+        nut, bridge = string_segments(three.model, data)[STRINGS[three.plan.left_string_index[t]]]
+        tip = data.site_xpos[finger]
+        along = np.clip((tip - nut) @ (bridge - nut) / ((bridge - nut) @ (bridge - nut)), 0, 1)
+        gap = np.linalg.norm(tip - (nut + along * (bridge - nut)))
+        assert lift * 0.8 < gap < lift + 2e-3
+
+
+def test_the_performance_passes_the_kinematic_checks(three) -> None:
+    report = three.report()
+    assert passes(report)
+    assert report["limit_violations"] == 0
+    assert report["max_bone_length_std"] < 1e-6
+    assert report["sounding_frames"] == 90 and report["contact_ratio"] == 1.0
+    # The skeleton read from the body keeps the body's bone lengths.
+    lengths = bone_lengths(three.skeleton.joints.astype(np.float64))
+    np.testing.assert_allclose(lengths, np.broadcast_to(lengths[0], lengths.shape), atol=1e-5)
+
+
+def test_the_torso_sways_and_carries_violin_and_arms(three, violinist) -> None:
+    spine = violinist.qpos_addresses(["spine_bend", "spine_flex", "spine_twist"])
+    sway = three.qpos[:, spine]
+    assert np.ptp(sway, axis=0).max() > 1e-3
+    home = violinist.home_qpos()
+    np.testing.assert_allclose(sway, home[spine] + three.plan.sway, atol=1e-12)
+    # Undoing the sway leaves the bow exactly where it was relative to the violin.
+    still = three.qpos[20].copy()
+    still[spine] = home[spine]
+    a = bow_contact(three.model, violinist.forward(three.qpos[20]))
+    b = bow_contact(three.model, violinist.forward(still))
+    assert a.strings == b.strings == ("G",)
+    assert a.position == pytest.approx(b.position, abs=1e-9)
+
+
+def test_same_seed_same_motion_other_seed_other_sway() -> None:
+    first = perform(THREE_NOTES, seed=3)
+    again = perform(THREE_NOTES, seed=3)
+    np.testing.assert_array_equal(first.qpos, again.qpos)
+    np.testing.assert_array_equal(first.skeleton.joints, again.skeleton.joints)
+    other = perform(THREE_NOTES, seed=4)
+    assert np.abs(other.qpos - first.qpos).max() > 1e-3
+
+
+def test_two_styles_make_two_different_violinists() -> None:
+    a, b = random_style(1), random_style(2)
+    assert a == random_style(1) and a != b
+    assert isinstance(a.body, BodyScale) and a.body != b.body
+    one, two = perform(THREE_NOTES, a), perform(THREE_NOTES, b)
+    assert one.qpos.shape == two.qpos.shape
+    assert np.abs(one.qpos - two.qpos).max() > 0.05
+    # Different bodies: different bone lengths, each exact over time.
+    la = bone_lengths(one.skeleton.joints.astype(np.float64))
+    lb = bone_lengths(two.skeleton.joints.astype(np.float64))
+    assert np.abs(la[0] - lb[0]).max() > 1e-3
+    for performance in (one, two):
+        assert passes(performance.report())
+
+
+def test_a_long_rest_lifts_the_bow_and_repeated_notes_change_bow() -> None:
+    notes = [Note(0.0, 0.5, A4), Note(0.5, 1.0, A4), Note(2.5, 3.5, A4)]
+    performance = perform(notes)
+    plan = performance.plan
+    assert [d for _, _, d in plan.strokes] == [1, -1, 1]      # a fresh down-bow after the rest
+    lift = bow_lift_profile(plan)
+    assert lift[:30].max() == 0.0 and lift[52] == pytest.approx(1.0) and lift[75] == 0.0
+    violinist = Violinist(performance.model)
+    contact = bow_contact(performance.model, violinist.forward(performance.qpos[52]))
+    assert contact.strings == () and contact.distances["A"] > 0.01
+    assert passes(performance.report())
+
+
+def test_a_short_rest_keeps_the_bow_on_the_string() -> None:
+    notes = [Note(0.0, 0.5, A4), Note(0.7, 1.2, A4)]           # 0.2 s rest: a breath, no lift
+    plan = plan_bowing(notes)
+    assert [d for _, _, d in plan.strokes] == [1, -1]
+    lift = bow_lift_profile(plan)
+    assert np.all(lift[:36] == 0.0) and lift[-1] == pytest.approx(1.0)
+    performance = perform(notes)
+    violinist = Violinist(performance.model)
+    for t in (16, 18, 20):                                    # inside the rest
+        contact = bow_contact(performance.model, violinist.forward(performance.qpos[t]))
+        assert contact.strings == ("A",)
+
+
+def test_notes_out_of_range_are_handled_as_the_plan_documents() -> None:
+    low = perform([Note(0.0, 1.0, 43)])                      # G2: folded up to G3
+    assert low.plan.folded_notes == 1 and low.skeleton.annotations["pitch"][10] == G3
+    with pytest.raises(ScoreError):
+        perform([Note(0.0, 1.0, 110)])                        # above G7
+
+
+def test_double_stops_touch_both_strings() -> None:
+    performance = perform([Note(0.0, 1.0, 62), Note(0.0, 1.0, 69)])   # D4 + A4: open D and A
+    ann = performance.skeleton.annotations
+    assert ann["double_stop"][:30].all() and performance.string_names[10] == "DA"
+    violinist = Violinist(performance.model)
+    for t in range(30):
+        assert {"D", "A"} <= set(bow_contact(performance.model,
+                                             violinist.forward(performance.qpos[t])).strings)
+
+
+# --- paths and geometry -------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def geometry(violinist) -> BowGeometry:
+    return BowGeometry(violinist.model, violinist.forward(violinist.home_qpos()))
+
+
+def test_bow_geometry_meets_bow_targets_at_the_knots(violinist, geometry) -> None:
+    data = violinist.forward(violinist.home_qpos())
+    for k, coordinate in enumerate(STRING_KNOTS):
+        strings = STRINGS[k // 2:k // 2 + 1 + k % 2]
+        for u in (0.1, 0.5, 0.9):
+            expected = bow_targets(violinist.model, data, strings, u)
+            got = geometry.targets(np.array([coordinate]), np.array([u]), np.zeros(1))
+            for site, point in expected.items():
+                np.testing.assert_allclose(got[site][0], point, atol=1e-12)
+
+
+def test_touch_ranges_cover_each_knot_and_exclude_the_far_strings(geometry) -> None:
+    ranges = geometry.touch_ranges
+    assert ranges.shape == (7, 2)
+    assert np.all(ranges[:, 0] <= STRING_KNOTS) and np.all(STRING_KNOTS <= ranges[:, 1])
+    # Double stops are narrower than single strings; a single string's range stops short of
+    # the next string's own plane.
+    widths = ranges[:, 1] - ranges[:, 0]
+    assert widths[1::2].max() < widths[2:-1:2].min()
+    assert np.all(ranges[0::2, 1] < STRING_KNOTS[0::2] + 1.0 - CONTACT_MARGIN)
+
+
+def test_string_coordinate_keeps_contact_and_limits_steps(geometry) -> None:
+    # B5 (E string) then a G3+D4 double stop then B5: leaps that the step limit cannot fully
+    # spread; then A4 and D4, a one-string crossing at frame 45.
+    notes = [Note(0.0, 0.3, 83), Note(0.3, 0.6, 55), Note(0.3, 0.6, 62), Note(0.6, 1.0, 83),
+             Note(1.0, 1.5, 69), Note(1.5, 2.0, 62)]
+    plan = plan_bowing(notes)
+    assert plan.note_strings == (3, 0, 1, 3, 2, 1)
+    s = bow_string_coordinate(plan, geometry.touch_ranges)
+    knot = 2 * plan.string_index + plan.double_stop
+    lo, hi = geometry.touch_ranges[knot].T
+    sounding = plan.sounding
+    assert np.all((s[sounding] >= lo[sounding] - 1e-12) & (s[sounding] <= hi[sounding] + 1e-12))
+    steps = np.abs(np.diff(s))
+    # One-string crossings (A -> D) stay under the limit; only the E <-> G-D leaps exceed it,
+    # by no more than the contact ranges force.
+    assert steps[25:].max() <= MAX_STRING_STEP + 1e-9
+    assert steps[8] > MAX_STRING_STEP                         # E -> G-D at frame 9
+    forced = (lo[1:] - hi[:-1]).clip(min=0) + (lo[:-1] - hi[1:]).clip(min=0)
+    assert np.all(steps <= np.maximum(MAX_STRING_STEP, forced) + 1e-9)
+    with pytest.raises(PerformerError):
+        bow_string_coordinate(plan, np.zeros((4, 2)))
+
+
+def test_lift_and_hover_profiles_on_a_hand_made_plan() -> None:
+    plan = plan_bowing([Note(0.0, 1.0, 59), Note(1.0, 2.0, 69), Note(3.0, 4.0, 59)],
+                       num_frames=150)
+    lift = bow_lift_profile(plan)
+    assert np.all(lift[:60] == 0.0)                          # on the string while playing
+    assert lift[75] == pytest.approx(1.0)                    # lifted in the 1 s rest
+    assert np.all(lift[90:120] == 0.0) and lift[-1] == pytest.approx(1.0)
+    assert np.all(np.abs(np.diff(lift)) < 0.5)               # rises and settles smoothly
+    position = bow_positions(plan)
+    np.testing.assert_array_equal(position[:120], plan.bow_position[:120])
+    assert position[-1] == pytest.approx(REST_POSITION)       # carried to mid-bow in 1 s
+    hover = finger_hover_profile(plan)
+    assert np.all(hover[:30] == 0.0) and hover[45] == pytest.approx(1.0)   # A4 is open
+    lane = finger_lane(plan)
+    assert lane[0] == 0.0 and lane[30] == 2.0 and 0.0 < lane[29] < 2.0
+
+
+def test_finger_geometry_locates_its_own_targets(violinist) -> None:
+    data = violinist.forward(violinist.home_qpos())
+    finger = FingerGeometry(violinist.model, data)
+    for lane, place in [(0.0, 0.1), (2.0, 0.33), (3.0, 0.05)]:
+        point = finger.targets(np.array([lane]), np.array([place]), np.zeros(1))[0]
+        assert finger.locate(point) == pytest.approx((lane, place), abs=1e-3)
+
+
+# --- misc --------------------------------------------------------------------------------------
+def test_string_names_and_repeat_notes() -> None:
+    assert string_names(np.array([0, 1, -1, 3]), np.array([False, True, False, False])) == \
+        ["G", "DA", "", "E"]
+    repeated = repeat_notes(THREE_NOTES, 7.5)
+    assert [n.onset for n in repeated] == [0, 1, 2, 3, 4, 5, 6, 7]
+    assert repeated[3] == replace(THREE_NOTES[0], onset=3.0, offset=4.0)
+    with pytest.raises(ScoreError):
+        repeat_notes([], 1.0)
+
+
+def test_bad_input_raises() -> None:
+    with pytest.raises(ScoreError):
+        perform([])
+    with pytest.raises(PerformerError):
+        perform(THREE_NOTES, style="fast")  # type: ignore[arg-type]
+    with pytest.raises(PerformerError):
+        PerformerStyle(bridge_distance_m=0.2)
+    with pytest.raises(PerformerError):
+        PerformerStyle(bow_lift_m=0.0)
+    with pytest.raises(PerformerError):
+        random_style(-1)
+    with pytest.raises(PerformerError):
+        performer_bench(seconds=0)
+
+
+def test_performer_bench_reports_frames_per_second() -> None:
+    result = performer_bench(seconds=2.0)
+    assert result["frames"] == 60
+    assert result["frames_per_s"] == pytest.approx(60 / result["wall_s"])
+    assert result["cold_wall_s"] >= result["wall_s"] > 0
+    assert {"plan_s", "right_arm_s", "left_arm_s", "skeleton_s"} <= set(result)
+
+
+# --- the Bach Violin Dataset (real alignments) -------------------------------------------------
+ONSET_WINDOW = 1
+"""A bow change counts as on an onset when within this many frames (33 ms each) of one."""
+
+
+def _onset_frames(audio: np.ndarray) -> np.ndarray:
+    import librosa
+
+    from models.features import HOP, SAMPLE_RATE
+
+    return librosa.onset.onset_detect(y=audio, sr=SAMPLE_RATE, hop_length=HOP, units="frames")
+
+
+def _gaps(changes: np.ndarray, onsets: np.ndarray) -> np.ndarray:
+    """Frames from each change to the nearest onset."""
+    return np.abs(changes[:, None] - onsets[None, :]).min(axis=1)
+
+
+def _measured_reversals(performance) -> np.ndarray:
+    """Frames where the measured contact point along the hair turns back."""
+    violinist = Violinist(performance.model)
+    u = np.array([bow_contact(performance.model, violinist.forward(q)).position
+                  for q in performance.qpos])
+    du = np.diff(u)
+    moving = np.flatnonzero(np.abs(du) > 1e-4)
+    turns = np.sign(du[moving[1:]]) != np.sign(du[moving[:-1]])
+    return moving[1:][turns]
+
+
+@pytest.mark.slow
+def test_bach_recordings_pass_the_checks_and_bow_changes_meet_onsets(bach_dir) -> None:
+    # The recordings' onsets are dense (one every 4-11 frames), so a random shift of the bow
+    # changes lands near some onset often; the aligned changes must still do clearly better.
+    # Measured (default style): within 1 frame 0.85 / 0.66 / 0.42 of the bow changes against
+    # 0.61 / 0.39 / 0.26 shifted (mov6, mov7, bwv1003 mov3).
+    from models.datasets import load_bach_violin
+    from models.features import load_audio, num_frames
+
+    rng = np.random.default_rng(0)
+    for rec in load_bach_violin(bach_dir):
+        audio = load_audio(rec.audio_path)
+        performance = perform(rec.notes, random_style(7), num_frames=num_frames(len(audio)))
+        report = performance.report()
+        assert passes(report), (rec.name, {k: v for k, v in report.items()
+                                           if k != "bone_length_std"})
+        assert report["contact_ratio"] > 0.99
+        onsets = _onset_frames(audio)
+        changes = performance.plan.bow_change_frames
+        assert changes.size > 100
+        aligned = _gaps(changes, onsets)
+        shifted = [_gaps(changes + rng.integers(5, 60), onsets) for _ in range(20)]
+        on_time = np.mean(aligned <= ONSET_WINDOW)
+        by_chance = np.mean([np.mean(g <= ONSET_WINDOW) for g in shifted])
+        assert on_time > by_chance + 0.1, (rec.name, on_time, by_chance)
+        assert aligned.mean() < 0.85 * np.mean([g.mean() for g in shifted])
+        # The body's bow turns where the plan changes bow.
+        reversals = _measured_reversals(performance)
+        assert np.all(_gaps(changes, reversals) <= 1)

@@ -1,0 +1,255 @@
+"""``violinist synth``: paired (audio, motion) data from the score-informed performer.
+
+For the Bach Violin Dataset each aligned recording keeps its real audio (re-encoded as FLAC)
+and gets the performer's motion for its aligned notes; MusicXML scores and built-in excerpts
+are played by ``--violinists`` different performers, each with its own style and synthesized
+audio. Every pair is ``OUT/<name>.npz`` (joints, fps, joint_names and the per-frame
+annotations) beside ``OUT/<name>.flac`` or ``.wav``, listed in ``OUT/index.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "make a dataset folder of (audio, performer motion) pairs from recordings and scores"
+
+ATTRIBUTION_FILE = "ATTRIBUTION.txt"
+BACH_SOURCE = "bach-violin"
+SYNTH_SOURCE = "synth"
+STYLE_SEED_SALT = 1_000_003
+"""Mixed into the seeds of violinist styles so ``--seed`` k and k + 1 share no violinist."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bach-violin", type=Path, default=None, metavar="DIR",
+                        help="the Bach Violin Dataset folder: every aligned recording with its "
+                             "real audio (e.g. ../shared/data/bach-violin)")
+    parser.add_argument("--score", type=Path, action="append", default=[], metavar="FILE",
+                        help="a MusicXML score (.mxl, .musicxml) to synthesize; repeatable")
+    parser.add_argument("--builtin", action="append", default=[], metavar="NAME",
+                        help="a built-in excerpt (bwv1004, scale, three_notes); repeatable")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT",
+                        help="dataset folder to write (created if missing)")
+    parser.add_argument("--violinists", type=int, default=1, metavar="N",
+                        help="performers per score or excerpt, each with its own style "
+                             "(default 1)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the performers' styles, motion and synthesis")
+    parser.add_argument("--max-seconds", type=float, default=None, metavar="S",
+                        help="cut every piece to its first S seconds")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from models.datasets import write_index
+
+    jobs = _jobs(args)
+    out = _output_folder(args.output)
+    entries, recordings = [], []
+    bar = tqdm(jobs, desc="synth", unit="piece", disable=args.no_progress)
+    try:
+        for job in bar:
+            bar.set_postfix_str(job.name)
+            entries.append(job.write(out, args.max_seconds))
+            if job.recording is not None:
+                recordings.append(job.recording)
+    finally:
+        bar.close()
+    write_index(out, entries)
+    if recordings:
+        _write_attribution(out, recordings, args.max_seconds)
+    seconds = sum(e.seconds for e in entries)
+    print(f"wrote {len(entries)} pairs ({seconds:.1f} s of audio) to {out}")
+    return 0
+
+
+class _Job:
+    """One (piece, violinist) pair to write: its notes, audio source and performer."""
+
+    def __init__(self, name: str, piece: str, violinist: str, notes, style, seed: int,
+                 recording=None) -> None:
+        self.name, self.piece, self.violinist = name, piece, violinist
+        self.notes, self.style, self.seed = notes, style, seed
+        self.recording = recording
+
+    def write(self, out: Path, max_seconds: float | None):
+        """Make the audio and the motion, write both; return the DatasetEntry."""
+        from models.datasets import DatasetEntry
+        from models.features import SAMPLE_RATE, load_audio, num_frames
+        from sim.performer import perform
+        from sim.synth import synthesize, write_wav
+
+        notes = _cut_notes(self.notes, max_seconds, self.name)
+        if self.recording is not None:
+            audio = load_audio(self.recording.audio_path)
+            end = self.recording.end if max_seconds is None else min(self.recording.end,
+                                                                       max_seconds)
+            if end < len(audio) / SAMPLE_RATE:
+                audio = audio[:int(round(end * SAMPLE_RATE))]
+            audio_name = f"{self.name}.flac"
+            _write_flac(out / audio_name, audio, SAMPLE_RATE)
+            source = BACH_SOURCE
+        else:
+            audio = synthesize(notes, seed=self.seed, style=_synth_style(self.style))
+            audio_name = f"{self.name}.wav"
+            write_wav(out / audio_name, audio, SAMPLE_RATE)
+            source = SYNTH_SOURCE
+        frames = num_frames(len(audio))
+        if frames < 1:
+            raise _error(f"{self.name}: the audio is shorter than one frame")
+        performance = perform(notes, self.style, seed=self.seed, num_frames=frames)
+        motion_name = f"{self.name}.npz"
+        performance.skeleton.save(out / motion_name)
+        return DatasetEntry(name=self.name, piece=self.piece, violinist=self.violinist,
+                            audio=audio_name, motion=motion_name,
+                            seconds=len(audio) / SAMPLE_RATE, source=source)
+
+
+def _jobs(args: argparse.Namespace) -> list[_Job]:
+    """Every (piece, violinist) pair the arguments ask for; one-line errors for bad input."""
+    import zlib
+
+    from models.datasets import load_bach_violin
+    from models.excerpts import builtin_excerpt
+    from models.scores import load_score
+    from sim.performer import random_style
+
+    if args.violinists < 1:
+        raise _error(f"--violinists must be at least 1, got {args.violinists}")
+    if args.seed < 0:
+        raise _error(f"--seed must be >= 0, got {args.seed}")
+    if args.max_seconds is not None and not args.max_seconds > 0:
+        raise _error(f"--max-seconds must be positive, got {args.max_seconds}")
+    if args.bach_violin is None and not args.score and not args.builtin:
+        raise _error("nothing to synthesize: give --bach-violin DIR, --score FILE or "
+                     "--builtin NAME")
+
+    jobs: list[_Job] = []
+    if args.bach_violin is not None:
+        for rec in load_bach_violin(args.bach_violin):
+            person = rec.collection
+            style = random_style(_mix(args.seed, zlib.crc32(person.encode("utf-8"))))
+            jobs.append(_Job(rec.name, rec.piece, person, rec.notes, style,
+                             seed=_mix(args.seed, zlib.crc32(rec.name.encode("utf-8"))),
+                             recording=rec))
+    pieces: list[tuple[str, list]] = []
+    for path in args.score:
+        if not path.is_file():
+            raise _error(f"no score file at {path}")
+        pieces.append((path.stem.split(".")[0], load_score(path)))
+    for name in args.builtin:
+        pieces.append((name, builtin_excerpt(name)))
+    seen = {job.piece for job in jobs}
+    for piece, _ in pieces:
+        if piece in seen:
+            raise _error(f"piece {piece!r} is given twice")
+        seen.add(piece)
+    # One violinist's pieces in a row: the performer's per-body setup is built once each.
+    for k in range(args.violinists):
+        style = random_style(_mix(args.seed, STYLE_SEED_SALT + k))
+        for piece, notes in pieces:
+            jobs.append(_Job(f"{piece}_performer-{k}", piece, f"performer-{k}", notes, style,
+                             seed=_mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8")))))
+    return jobs
+
+
+def _mix(*values: int) -> int:
+    """A non-negative 31-bit seed from several integers (stable across runs and machines)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(v) for v in values]).generate_state(1)[0] >> 1)
+
+
+def _cut_notes(notes, max_seconds: float | None, name: str):
+    """Notes that start before ``max_seconds``, their offsets cut there."""
+    from dataclasses import replace
+
+    if max_seconds is None:
+        return list(notes)
+    kept = [replace(n, offset=min(n.offset, max_seconds)) for n in notes
+            if n.onset < max_seconds and min(n.offset, max_seconds) - n.onset > 1e-3]
+    if not kept:
+        raise _error(f"{name}: no note starts in the first {max_seconds:g} s")
+    return kept
+
+
+def _synth_style(style):
+    """The synthesizer's vibrato set to the performer's, so sound and left hand agree."""
+    from sim.bowing_plan import VIBRATO_FADE_IN_S
+    from sim.synth import SynthStyle
+
+    playing = style.playing
+    return SynthStyle(vibrato_rate_hz=playing.vibrato_rate_hz,
+                      vibrato_depth_semitones=playing.vibrato_depth_semitones,
+                      vibrato_delay_s=playing.vibrato_delay_s,
+                      vibrato_fade_s=VIBRATO_FADE_IN_S,
+                      vibrato_min_note_s=playing.vibrato_min_note_s)
+
+
+def _output_folder(path: Path) -> Path:
+    """Create ``path`` and check that files can be written in it."""
+    import tempfile
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise _error(f"output folder {path} is not writable ({exc.strerror or exc})") from None
+    return path
+
+
+def _write_flac(path: Path, audio, sample_rate: int) -> None:
+    """Mono 16-bit FLAC, written to a temporary name and renamed when complete."""
+    import os
+
+    import numpy as np
+    import soundfile as sf
+
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        sf.write(partial, np.clip(audio, -1.0, 1.0), sample_rate, subtype="PCM_16",
+                 format="FLAC")
+        os.replace(partial, path)
+    except (OSError, RuntimeError) as exc:  # soundfile reports its errors as RuntimeError
+        partial.unlink(missing_ok=True)
+        raise _error(f"cannot write {path}: {exc}") from None
+
+
+def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None:
+    """``ATTRIBUTION.txt``: who played each recording and under which licence."""
+    import os
+
+    lines = [
+        "Audio derived from the Bach Violin Dataset (Dong, Zhou, Berg-Kirkpatrick, McAuley,",
+        '"Deep Performer: Score-to-Audio Music Performance Synthesis", ICASSP 2022).',
+        "Licence of the recordings: Creative Commons Attribution 3.0 (CC BY 3.0),",
+        "https://creativecommons.org/licenses/by/3.0/",
+        "",
+        "Changes: decoded to mono 44.1 kHz and re-encoded as 16-bit FLAC"
+        + (f", cut to the first {max_seconds:g} s" if max_seconds is not None else "")
+        + "; the motion (.npz) is synthesized by the project's score-informed performer from "
+        "the dataset's note alignments and is not a recording of the performer.",
+        "",
+    ]
+    for rec in recordings:
+        movement = f", {rec.movement}" if rec.movement else ""
+        lines.append(f"{rec.name}.flac: J. S. Bach, {rec.work}{movement}; performed by "
+                     f"{rec.violinist}; CC BY 3.0")
+    path = out / ATTRIBUTION_FILE
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        partial.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        os.replace(partial, path)
+    except OSError as exc:
+        partial.unlink(missing_ok=True)
+        raise _error(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _error(message: str):
+    from models.errors import ViolinistError
+
+    return ViolinistError(message)
