@@ -40,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hidden", type=int, default=net.hidden,
                         help=f"LSTM hidden units (default {net.hidden})")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help=f"feature cache folder (default {FEATURE_CACHE} in the repository)")
+    parser.add_argument("--reproduce", default=None, metavar="COMMAND",
+                        help="the whole command that reproduces this checkpoint (data "
+                             "generation included), recorded in the manifest")
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
                         help=f"checkpoint file (default {DEFAULT_OUT}); the manifest goes to "
                              "the same name with .json")
@@ -53,8 +58,9 @@ def _folder_sequences(folders: list[Path], cache_dir: Path, progress: bool):
     from models.a2b_train import sequences_from_folder
 
     sequences, pieces = [], {}
-    for folder in tqdm(folders, desc="features", unit="folder", disable=not progress,
-                       leave=False):
+    bar = tqdm(folders, desc="features", unit="folder", disable=not (progress and folders),
+               leave=False)
+    for folder in bar:
         found = sequences_from_folder(folder, cache_dir=cache_dir)
         sequences += found
         pieces[str(folder)] = sorted({s.piece for s in found})
@@ -116,9 +122,7 @@ def select_sequences(sequences, *, val_pieces: list[str], exclude_pieces: list[s
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import shlex
-    import sys
     import time
 
     import torch
@@ -140,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.no_progress
 
     started = time.perf_counter()
-    sequences, folder_pieces = _folder_sequences(args.data, REPO_ROOT / FEATURE_CACHE, progress)
+    cache = args.cache if args.cache is not None else REPO_ROOT / FEATURE_CACHE
+    sequences, folder_pieces = _folder_sequences(args.data, cache, progress)
     default_val: list[str] = []
     if args.kao_su is not None:
         kao_train, kao_val = _kao_su_sequences(args.kao_su)
@@ -188,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
         "version": MANIFEST_VERSION,
         "data": data,
         "held_out_piece": data["excluded_pieces"][0] if data["excluded_pieces"] else None,
-        "command": "violinist " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "command": "violinist " + " ".join(shlex.quote(a) for a in _argv(args)),
+        "reproduce": args.reproduce,
         "metrics": metrics,
         "seed": args.seed,
         "train_config": {"hidden": args.hidden, "max_epochs": args.epochs,
@@ -202,6 +208,14 @@ def run(args: argparse.Namespace) -> int:
           f"{metrics['baseline_val_loss']:.4g}) at epoch {metrics['best_epoch'] + 1} of "
           f"{metrics['epochs']}; {metrics['n_pca']} PCA components; {train_s:.0f} s")
     return 0
+
+
+def _argv(args: argparse.Namespace) -> list[str]:
+    """The command line's arguments: ``args.argv`` when the caller stored them, else sys.argv's."""
+    import sys
+
+    stored = getattr(args, "argv", None)
+    return list(stored) if stored is not None else sys.argv[1:]
 
 
 def _write_json(path: Path, document: dict) -> None:

@@ -1,0 +1,27 @@
+"""The console script: subcommands listed, and every package imports."""
+
+import subprocess
+import sys
+
+from violinist.cli import build_parser
+
+
+def test_help_lists_every_subcommand():
+    text = build_parser().format_help()
+    for name in ("demo", "animate", "synth", "train", "evaluate", "bench"):
+        assert name in text
+    assert "(not built yet)" not in text
+
+
+def test_console_script_runs_and_packages_import():
+    code = "import models, sim, policies, violinist; from violinist.cli import main; main(['--help'])"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0
+    assert "animate" in proc.stdout
+
+
+def test_unknown_subcommand_exits_non_zero():
+    proc = subprocess.run([sys.executable, "-m", "violinist", "fly"], capture_output=True,
+                          text=True)
+    assert proc.returncode != 0
+    assert "invalid choice" in proc.stderr

@@ -1,0 +1,211 @@
+"""The evaluation tables, the wrist plot and ``violinist evaluate`` on tiny data."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from models.a2b import A2BConfig, A2BModel, save_checkpoint
+from models.errors import ViolinistError
+from models.features import FEATURE_DIM, FeatureStats
+from models.metrics import evaluate_sequences
+from models.skeleton import PCA, Normalizer
+from test_train_a2b_command import tiny_motion, write_tiny_dataset
+from violinist import evaluation as ev
+from violinist.cli import main
+
+CONFIG = A2BConfig(hidden=8, n_pca=6, delay=2)
+
+
+def posed_model(seed: int = 0, root=(0.0, 0.0, 0.0)) -> A2BModel:
+    """An untrained A2B whose mean pose is a real pose (the tiny motion's) and whose outputs
+    move the joints by a few centimetres."""
+    pose = tiny_motion(1, seed=0)[0] - np.asarray(root, np.float32)
+    return A2BModel(
+        net=A2BModel.untrained(CONFIG, seed=seed).net, config=CONFIG,
+        feature_stats=FeatureStats(mean=np.zeros(FEATURE_DIM, np.float32),
+                                   std=np.ones(FEATURE_DIM, np.float32)),
+        normalizer=Normalizer(mean=pose.reshape(-1).astype(np.float32),
+                              std=np.full(45, 0.05, np.float32)),
+        pca=PCA(mean=np.zeros(45, np.float32), components=np.eye(6, 45, dtype=np.float32),
+                explained_variance=np.ones(6, np.float32)),
+        root=np.asarray(root, np.float32))
+
+
+def take(name: str, piece: str, frames: int, seed: int) -> ev.Take:
+    rng = np.random.default_rng(seed)
+    return ev.Take(name=name, piece=piece,
+                   features=rng.standard_normal((frames, FEATURE_DIM)).astype(np.float32),
+                   joints=tiny_motion(frames, seed))
+
+
+class SpyModel:
+    """An A2B stand-in that records the features it is fed and answers with the model's poses."""
+
+    def __init__(self, model: A2BModel) -> None:
+        self.model, self.config, self.fed = model, model.config, []
+
+    def predict(self, features):
+        self.fed.append(np.array(features))
+        return self.model.predict(features)
+
+    def decode(self, coefficients):
+        return self.model.decode(coefficients)
+
+
+def test_fit_length_cuts_and_tiles_from_the_start():
+    x = np.arange(6, dtype=np.float32).reshape(3, 2)
+    assert np.array_equal(ev.fit_length(x, 2), x[:2])
+    assert np.array_equal(ev.fit_length(x, 7)[:, 0], [0, 2, 4, 0, 2, 4, 0])
+    with pytest.raises(ViolinistError):
+        ev.fit_length(x, 0)
+    with pytest.raises(ViolinistError):
+        ev.fit_length(np.zeros((0, 2)), 3)
+
+
+def test_mean_pose_is_the_training_mean_every_frame():
+    pose = tiny_motion(1, seed=0)[0]
+    model = posed_model(root=(0.1, 0.2, 0.3))
+    out = ev.mean_pose(model, 5)
+    assert out.shape == (5, 15, 3)
+    np.testing.assert_allclose(out, np.repeat(pose[None], 5, axis=0), atol=1e-6)
+
+
+def test_a2b_table_rows_columns_and_the_other_piece_really_feeds_other_features():
+    model = SpyModel(posed_model(seed=1))
+    held = [take("h-1", "held", 60, 1), take("h-2", "held", 40, 2)]
+    other = take("o-1", "other", 25, 3)
+    rows, predictions = ev.a2b_rows(model, held, other)
+    assert list(rows) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW]
+    assert set(predictions) == {"h-1", "h-2"}
+    # per take: own features, then the other piece's features tiled to the take's length
+    assert len(model.fed) == 4
+    np.testing.assert_array_equal(model.fed[0], held[0].features)
+    np.testing.assert_array_equal(model.fed[1], np.concatenate([other.features] * 3)[:60])
+    np.testing.assert_array_equal(model.fed[3], np.concatenate([other.features] * 2)[:40])
+    # the rows are frame-weighted means of the per-take metrics
+    per_take = [evaluate_sequences(model.model.predict(t.features), t.joints) for t in held]
+    for key in ("l1", "bowing_f1", "rom_ratio"):
+        expected = (60 * per_take[0][key] + 40 * per_take[1][key]) / 100
+        assert rows[ev.A2B_ROW][key] == pytest.approx(expected)
+    assert rows[ev.A2B_ROW]["spikes"] == per_take[0]["spikes"] + per_take[1]["spikes"]
+    assert rows[ev.OTHER_AUDIO_ROW]["l1"] != rows[ev.A2B_ROW]["l1"]
+    # the mean pose does not move: no range of motion, no jerk
+    assert rows[ev.MEAN_POSE_ROW]["rom_ratio"] == 0.0 and rows[ev.MEAN_POSE_ROW]["jerk"] == 0.0
+    table = ev.labelled(rows)
+    assert list(table[ev.A2B_ROW]) == [label for _, label in ev.A2B_COLUMNS]
+
+
+def test_other_piece_must_differ_and_exist():
+    a, b = take("a", "p", 30, 0), take("b", "q", 50, 1)
+    assert ev.pick_other([a, b, take("c", "q", 20, 2)], "p").name == "b"
+    with pytest.raises(ViolinistError, match="no piece other than"):
+        ev.pick_other([a], "p")
+    with pytest.raises(ViolinistError, match="is the evaluated piece"):
+        ev.a2b_rows(posed_model(), [a], a)
+
+
+def test_ground_truth_row_scores_itself_perfectly():
+    gt = tiny_motion(90, seed=4)
+    row = ev.ground_truth_row(gt)
+    assert row["L1 to GT (m)"] == 0.0 and row["wrist err (cm)"] == 0.0
+    assert row["attack F1"] == pytest.approx(1.0)
+    assert row["ROM ratio"] == pytest.approx(1.0)
+    assert row["arm bone std (mm)"] > 0.0  # the test motion's arm does change length
+
+
+def test_wrist_plot_png_has_the_documented_size(tmp_path):
+    gt = tiny_motion(80, seed=5)
+    path = ev.plot_right_wrist(gt + 0.01, gt, tmp_path / "wrist.png")
+    image = iio.imread(path)
+    assert image.shape[:2] == (750, 1000)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    with pytest.raises(ViolinistError):
+        ev.plot_right_wrist(gt[:10], gt, tmp_path / "bad.png")
+    with pytest.raises(ViolinistError):
+        ev.plot_right_wrist(gt, gt, tmp_path / "wrist.jpg")
+
+
+def test_write_table_markdown_and_json(tmp_path):
+    rows = {"A2B": {"L1 (m)": 0.05, "spikes": 3.0}, "mean pose": {"L1 (m)": 0.07}}
+    md, js = ev.write_table(rows, tmp_path, "t", {"piece": "p"})
+    lines = md.read_text().splitlines()
+    assert lines[0] == "| method | L1 (m) | spikes |"
+    assert lines[2] == "| A2B | 0.05 | 3 |" and lines[3] == "| mean pose | 0.07 | - |"
+    assert json.loads(js.read_text()) == {"rows": rows, "meta": {"piece": "p"}}
+
+
+def test_keyframes_leave_out_the_ends():
+    assert ev.keyframe_indices(11, 4).tolist() == [2, 4, 6, 8]
+    with pytest.raises(ViolinistError):
+        ev.keyframe_indices(3, 4)
+
+
+@pytest.fixture(scope="module")
+def tiny_eval(tmp_path_factory):
+    """A tiny dataset and an untrained checkpoint whose manifest holds out 'gamma'."""
+    root = tmp_path_factory.mktemp("eval")
+    data = write_tiny_dataset(root / "data", seconds=2.0)
+    ckpt = save_checkpoint(posed_model(), root / "a2b.pt",
+                           {"held_out_piece": "gamma", "data": {"train_pieces": ["alpha"]}})
+    return root, data, ckpt
+
+
+def test_evaluate_command_writes_tables_and_plot(tiny_eval, tmp_path, capsys):
+    root, data, ckpt = tiny_eval
+    out = tmp_path / "out"
+    argv = ["evaluate", "--data", str(data), "--checkpoint", str(ckpt), "--no-refiners",
+            "--cache", str(root / "cache"), "-o", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "A2B on gamma" in printed and ev.OTHER_AUDIO_ROW in printed
+    document = json.loads((out / "a2b.json").read_text())
+    assert list(document["rows"]) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW]
+    assert document["meta"]["piece"] == "gamma" and document["meta"]["other_piece"] != "gamma"
+    assert (out / "a2b.md").read_text().startswith("| method | L1 (m) |")
+    assert iio.imread(out / "right_wrist.png").shape[:2] == (750, 1000)
+
+
+@pytest.mark.parametrize("piece, message", [("nope", "holds no take of 'nope'"),
+                                            ("alpha", "was trained on 'alpha'")])
+def test_evaluate_refuses_unknown_or_trained_pieces(tiny_eval, tmp_path, capsys, piece, message):
+    root, data, ckpt = tiny_eval
+    argv = ["evaluate", "--data", str(data), "--checkpoint", str(ckpt), "--piece", piece,
+            "--no-refiners", "--cache", str(root / "cache"), "-o", str(tmp_path)]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_evaluate_missing_checkpoint_fails_in_one_line(tiny_eval, tmp_path, capsys):
+    _, data, _ = tiny_eval
+    assert main(["evaluate", "--data", str(data), "--checkpoint", str(tmp_path / "no.pt"),
+                 "-o", str(tmp_path)]) == 1
+    assert "no checkpoint at" in capsys.readouterr().err
+
+
+def test_refiner_rows_put_the_ground_truth_first_and_score_ik():
+    gt = tiny_motion(40, seed=6)
+    pred = gt + np.float32(0.01)
+    rows = ev.refiner_rows([ev.Take("t", "p", np.zeros((40, FEATURE_DIM), np.float32), gt)],
+                           {"t": pred}, None)
+    from policies.compare import IK_ROW, RAW_ROW
+
+    assert list(rows) == [ev.GROUND_TRUTH_ROW, RAW_ROW, IK_ROW]
+    assert rows[ev.GROUND_TRUTH_ROW]["L1 to GT (m)"] == 0.0
+    assert rows[RAW_ROW]["L1 to GT (m)"] == pytest.approx(0.01, abs=1e-6)
+    assert 0.0 <= rows[IK_ROW]["bow on string"] <= 1.0
+
+
+def test_figure_one_is_one_row_per_skeleton_and_one_column_per_keyframe(tmp_path):
+    gt = tiny_motion(30, seed=7)
+    path = ev.figure_one({"ground truth": gt, "A2B": gt}, tmp_path / "figure1.png",
+                         n_keyframes=2)
+    width, height = ev.FIGURE_PANEL_PX
+    assert iio.imread(path).shape == (2 * height, 2 * width, 3)
+    with pytest.raises(ViolinistError, match="differ in length"):
+        ev.figure_one({"a": gt, "b": gt[:20]}, tmp_path / "x.png")

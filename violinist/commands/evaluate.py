@@ -1,0 +1,117 @@
+"""``violinist evaluate``: score A2B on a held-out piece (against the mean pose and against A2B
+fed another piece's audio), and the bowing-arm refiners on its A2B motion; writes Markdown +
+JSON tables, the right-wrist plot and the Figure-1 render, and prints the tables."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "evaluate A2B (and the DDPG refiner) on a held-out piece of a dataset folder"
+DEFAULT_CHECKPOINT = Path("assets/checkpoints/a2b.pt")
+DEFAULT_POLICY = Path("assets/checkpoints/ddpg_bowing_arm.pt")
+DEFAULT_OUT = Path("out/evaluate")
+A2B_STEM = "a2b"
+REFINER_STEM = "refiners"
+WRIST_PLOT = "right_wrist.png"
+FIGURE = "figure1.png"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, metavar="DIR",
+                        help="dataset folder holding the held-out piece (and another piece)")
+    parser.add_argument("--piece", default=None,
+                        help="piece to evaluate (default: the checkpoint's held-out piece)")
+    parser.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT,
+                        help=f"A2B checkpoint (default {DEFAULT_CHECKPOINT})")
+    parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY,
+                        help=f"DDPG policy for the refiner table (default {DEFAULT_POLICY}; "
+                             "the table is left out when the file is absent)")
+    parser.add_argument("--no-refiners", action="store_true",
+                        help="leave out the refiner table and the Figure-1 render")
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help="feature cache folder (default: the one train a2b uses)")
+    parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default {DEFAULT_OUT})")
+
+
+def load_takes(folder: Path, cache_dir: Path | None = None):
+    """Every recording of a dataset folder as :class:`violinist.evaluation.Take`, with the
+    entries' annotations: (takes, {name: annotations})."""
+    from models.a2b_train import sequences_from_folder
+    from models.datasets import load_dataset
+    from violinist.evaluation import Take
+
+    sequences = sequences_from_folder(folder, cache_dir=cache_dir)
+    annotations = {e.name: e.load_motion().annotations for e in load_dataset(folder)}
+    takes = [Take(name=s.name, piece=s.piece, features=s.features, joints=s.joints)
+             for s in sequences]
+    return takes, annotations
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from models.a2b import load_checkpoint
+    from models.datasets import REPO_ROOT
+    from models.errors import DatasetError
+    from violinist import evaluation as ev
+    from violinist.commands.train_a2b import FEATURE_CACHE
+
+    torch.set_num_threads(1)
+    model, manifest = load_checkpoint(args.checkpoint)
+    piece = args.piece or manifest.get("held_out_piece")
+    if not piece:
+        raise DatasetError(f"{args.checkpoint} names no held-out piece: give --piece P")
+    cache = args.cache if args.cache is not None else REPO_ROOT / FEATURE_CACHE
+    takes, annotations = load_takes(args.data, cache)
+    held = [t for t in takes if t.piece == piece]
+    if not held:
+        pieces = sorted({t.piece for t in takes})
+        raise DatasetError(f"{args.data} holds no take of {piece!r} (pieces: {', '.join(pieces)})")
+    trained_on = set((manifest.get("data") or {}).get("train_pieces") or ())
+    if piece in trained_on:
+        raise DatasetError(f"{args.checkpoint} was trained on {piece!r}: not a held-out piece")
+    other = ev.pick_other(takes, piece)
+
+    rows, predictions = ev.a2b_rows(model, held, other)
+    meta = {"piece": piece, "takes": [t.name for t in held],
+            "frames": [len(t.joints) for t in held],
+            "other_piece": other.piece, "other_take": other.name,
+            "checkpoint": str(args.checkpoint), "data": str(args.data)}
+    table = ev.labelled(rows)
+    ev.write_table(table, args.out, A2B_STEM, meta)
+    first = held[0]
+    ev.plot_right_wrist(predictions[first.name], first.joints, args.out / WRIST_PLOT,
+                        title=f"right wrist, {first.name}")
+    from models.metrics import format_table
+
+    print(f"A2B on {piece} ({len(held)} take(s), {sum(len(t.joints) for t in held)} frames; "
+          f"other audio: {other.name})")
+    print(format_table(table))
+
+    written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
+    if not args.no_refiners:
+        if not args.policy.is_file():
+            print(f"no DDPG policy at {args.policy}: refiner table left out")
+        else:
+            from policies.rollout import load_refiner, refine_right_arm
+
+            policy = load_refiner(args.policy)
+            gt_rows = {}
+            for take in held:
+                qpos = annotations.get(take.name, {}).get("qpos")
+                gt_rows[take.name] = ev.ground_truth_row(
+                    take.joints, qpos=None if qpos is None else qpos[:len(take.joints)])
+            refined = ev.refiner_rows(held, predictions, policy, gt_rows)
+            ev.write_table(refined, args.out, REFINER_STEM,
+                           {**meta, "policy": str(args.policy)})
+            print(f"\nRefiners on {piece}")
+            print(format_table(refined))
+            ddpg = refine_right_arm(predictions[first.name], policy).skeleton
+            ev.figure_one({"ground truth": first.joints, "A2B": predictions[first.name],
+                           "A2B + DDPG": ddpg}, args.out / FIGURE)
+            written += [args.out / f"{REFINER_STEM}.md", args.out / f"{REFINER_STEM}.json",
+                        args.out / FIGURE]
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0

@@ -1,0 +1,316 @@
+"""Evaluation of A2B on a held-out piece, and of the bowing-arm refiners on its A2B motion.
+
+- :func:`a2b_rows`: the A2B table. Rows: A2B on the piece's audio; the *mean pose* (the
+  training data's mean pose, every frame: what a model that ignores the audio would do at
+  best in L1); A2B fed *another piece's features* (cut or tiled to the length: if the motion
+  follows the audio, this row is clearly worse than A2B). Columns: :data:`A2B_COLUMNS`.
+- :func:`refiner_rows`: ground truth, raw A2B, A2B + IK and A2B + DDPG with
+  :data:`policies.compare.COLUMNS` (tracking, motion and kinematic checks).
+- :func:`plot_right_wrist`: the right wrist's x, y, z over time, prediction against ground truth.
+- :func:`figure_one`: frontal renders of ground truth, A2B and A2B + DDPG at a few key frames,
+  torso/left/right coloured (the seed paper's Figure 1); skeletons are put on the shipped body
+  with :func:`sim.ik.retarget_skeleton`.
+
+Every file is written to a temporary name in its folder and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models.a2b import A2BModel
+from models.errors import DatasetError, ViolinistError
+from models.metrics import (bone_length_std, bowing_attack_f1, evaluate_sequences, format_table,
+                            l1, mean_jerk, range_of_motion_ratio, spike_count)
+from models.skeleton import FPS, JOINT_INDEX, RIGHT_WRIST, validate_joints
+
+A2B_ROW = "A2B"
+MEAN_POSE_ROW = "mean pose"
+OTHER_AUDIO_ROW = "A2B, other piece's audio"
+GROUND_TRUTH_ROW = "ground truth"
+
+A2B_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("l1", "L1 (m)"),
+    ("l1_right_wrist", "R-wrist L1 (m)"),
+    ("pck@0.1", "PCK@0.1"),
+    ("pck@0.2", "PCK@0.2"),
+    ("bowing_f1", "attack F1"),
+    ("cosine", "cosine"),
+    ("rom_ratio", "ROM ratio"),
+    ("jerk", "jerk all joints (m/s^3)"),
+    ("spikes", "spikes"),
+    ("bone_std_max", "bone std max (m)"),
+)
+"""(key of :func:`models.metrics.evaluate_sequences`, column name), in table order."""
+SUMMED_KEYS = frozenset({"spikes"})
+"""Metrics summed over a piece's takes; the others are frame-weighted means."""
+
+WRIST_PLOT_INCHES = (10.0, 7.5)
+WRIST_PLOT_DPI = 100
+"""The wrist plot is WRIST_PLOT_INCHES x WRIST_PLOT_DPI = 1000 x 750 pixels."""
+AXIS_NAMES = ("x", "y", "z")
+
+FIGURE_KEYFRAMES = 4
+"""Key frames (columns) of the Figure-1 render."""
+FIGURE_PANEL_PX = (320, 400)
+"""(width, height) of one rendered panel of the Figure-1 render."""
+RETARGET_STEPS = 150
+"""IK iterations per key frame when a skeleton is put on the body (frames are far apart)."""
+
+
+@dataclass(frozen=True)
+class Take:
+    """One recording of the evaluated piece: raw ``features`` (T, 28), ``joints`` (T, 15, 3) m."""
+
+    name: str
+    piece: str
+    features: np.ndarray
+    joints: np.ndarray
+
+
+# --------------------------------------------------------------------------- A2B table
+
+
+def fit_length(features: np.ndarray, frames: int) -> np.ndarray:
+    """Features (T', F) cut, or tiled from their start, to exactly ``frames`` rows."""
+    features = np.asarray(features)
+    if features.ndim != 2 or len(features) == 0:
+        raise ViolinistError(f"features must be (T > 0, F), got {features.shape}")
+    if frames < 1:
+        raise ViolinistError(f"frames must be >= 1, got {frames}")
+    reps = math.ceil(frames / len(features))
+    return np.concatenate([features] * reps, axis=0)[:frames]
+
+
+def mean_pose(model: A2BModel, frames: int) -> np.ndarray:
+    """The training data's mean pose (the decoder's zero coefficients) every frame: (T, 15, 3)."""
+    zeros = np.zeros((1, model.config.n_pca), np.float32)
+    return np.repeat(model.decode(zeros), frames, axis=0)
+
+
+def pick_other(candidates: Sequence[Take], piece: str) -> Take:
+    """The longest take of a piece other than ``piece`` (ties: by name)."""
+    others = [t for t in candidates if t.piece != piece]
+    if not others:
+        raise DatasetError(f"the data holds no piece other than {piece!r} to feed A2B "
+                           "another piece's audio")
+    return sorted(others, key=lambda t: (-len(t.features), t.name))[0]
+
+
+def _aggregate(items: Sequence[tuple[int, Mapping[str, float]]]) -> dict[str, float]:
+    """Frame-weighted means over takes (sums for :data:`SUMMED_KEYS`)."""
+    total = sum(T for T, _ in items)
+    out = {}
+    for key in items[0][1]:
+        if key in SUMMED_KEYS:
+            out[key] = float(sum(m[key] for _, m in items))
+        else:
+            out[key] = float(sum(T * m[key] for T, m in items) / total)
+    return out
+
+
+def a2b_rows(model: A2BModel, takes: Sequence[Take], other: Take
+             ) -> tuple[dict[str, dict[str, float]], dict[str, np.ndarray]]:
+    """The A2B table over ``takes`` of one piece -> (rows keyed by metric, A2B predictions).
+
+    Rows :data:`A2B_ROW`, :data:`MEAN_POSE_ROW`, :data:`OTHER_AUDIO_ROW` (A2B fed ``other``'s
+    features, cut/tiled to each take's length); values keyed as in
+    :func:`models.metrics.evaluate_sequences`. Predictions: take name -> (T, 15, 3).
+    """
+    if not takes:
+        raise DatasetError("no takes to evaluate")
+    if any(t.piece == other.piece for t in takes):
+        raise DatasetError(f"the 'other piece' {other.piece!r} is the evaluated piece")
+    per_row: dict[str, list[tuple[int, dict[str, float]]]] = {
+        A2B_ROW: [], MEAN_POSE_ROW: [], OTHER_AUDIO_ROW: []}
+    predictions = {}
+    for take in takes:
+        gt = validate_joints(take.joints)
+        T = len(gt)
+        pred = model.predict(take.features)
+        predictions[take.name] = pred
+        per_row[A2B_ROW].append((T, evaluate_sequences(pred, gt)))
+        per_row[MEAN_POSE_ROW].append((T, evaluate_sequences(mean_pose(model, T), gt)))
+        swapped = model.predict(fit_length(other.features, T))
+        per_row[OTHER_AUDIO_ROW].append((T, evaluate_sequences(swapped, gt)))
+    return {row: _aggregate(items) for row, items in per_row.items()}, predictions
+
+
+def labelled(rows: Mapping[str, Mapping[str, float]],
+             columns: Sequence[tuple[str, str]] = A2B_COLUMNS) -> dict[str, dict[str, float]]:
+    """Rows keyed by metric -> rows keyed by column name, in column order."""
+    return {row: {label: float(values[key]) for key, label in columns if key in values}
+            for row, values in rows.items()}
+
+
+# --------------------------------------------------------------------------- refiner table
+
+
+def ground_truth_row(gt: np.ndarray, qpos: np.ndarray | None = None,
+                     string: np.ndarray | None = None, sounding: np.ndarray | None = None
+                     ) -> dict[str, float]:
+    """The refiner table's columns for the ground truth itself (the reference row).
+
+    Tracking errors and L1 are 0 by definition; motion columns are measured on ``gt``
+    (T, 15, 3); with the performer's body poses ``qpos`` (T, nq) on the shipped body, the
+    joint-limit and bow-on-string columns come from :func:`sim.checks.kinematic_report`.
+    """
+    from policies.compare import RIGHT_ARM_BONES
+
+    gt = validate_joints(gt)
+    row = {"wrist err (cm)": 0.0, "elbow err (cm)": 0.0, "L1 to GT (m)": l1(gt, gt),
+           "attack F1": bowing_attack_f1(gt, gt)["f1"], "ROM ratio": range_of_motion_ratio(gt, gt),
+           "jerk (m/s^3)": mean_jerk(gt, joint=RIGHT_WRIST), "spikes": float(spike_count(gt))}
+    if qpos is not None:
+        from sim.body import load_model
+        from sim.checks import kinematic_report
+
+        model = load_model()
+        if qpos.shape[1] == model.nq:
+            report = kinematic_report(model, qpos, string=string, sounding=sounding)
+            row["limit viol."] = float(report["limit_violations"])
+            if report["contact_ratio"] is not None:
+                row["bow on string"] = float(report["contact_ratio"])
+    row["arm bone std (mm)"] = 1000.0 * float(np.mean(bone_length_std(gt)[list(RIGHT_ARM_BONES)]))
+    return row
+
+
+def refiner_rows(takes: Sequence[Take], predictions: Mapping[str, np.ndarray], policy: Any,
+                 ground_truth: Mapping[str, dict[str, float]] | None = None
+                 ) -> dict[str, dict[str, float]]:
+    """Ground truth, raw A2B, A2B + IK, A2B + DDPG on the takes
+    (:func:`policies.compare.compare_refiners`); ``ground_truth`` maps take name -> its
+    :func:`ground_truth_row` (default: measured on the skeleton alone)."""
+    from policies.compare import COLUMNS, SUMMED, compare_refiners
+
+    pieces = [(t.name, t.joints, predictions[t.name]) for t in takes]
+    rows = compare_refiners(pieces, policy)
+    gt_rows = [(len(t.joints), (ground_truth or {}).get(t.name) or ground_truth_row(t.joints))
+               for t in takes]
+    total = sum(T for T, _ in gt_rows)
+    gt_row = {}
+    for column in COLUMNS:
+        values = [(T, r[column]) for T, r in gt_rows if column in r]
+        if values:
+            gt_row[column] = (float(sum(v for _, v in values)) if column in SUMMED
+                              else float(sum(T * v for T, v in values) / total))
+    return {GROUND_TRUTH_ROW: gt_row, **rows}
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}",
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_table(rows: Mapping[str, Mapping[str, float]], out_dir: str | os.PathLike, stem: str,
+                meta: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
+    """``<stem>.md`` (Markdown table) and ``<stem>.json`` (``{"rows", "meta"}``) -> paths."""
+    out = Path(out_dir)
+    table = format_table({r: dict(v) for r, v in rows.items()}) + "\n"
+    document = json.dumps({"rows": {r: dict(v) for r, v in rows.items()},
+                           "meta": dict(meta or {})}, indent=2) + "\n"
+    md = _atomic_write(out / f"{stem}.md", lambda p: p.write_text(table))
+    js = _atomic_write(out / f"{stem}.json", lambda p: p.write_text(document))
+    return md, js
+
+
+def plot_right_wrist(pred: np.ndarray, gt: np.ndarray, path: str | os.PathLike, *,
+                     fps: float = FPS, title: str = "") -> Path:
+    """PNG (1000 x 750 px) of the right wrist's x, y, z (m) over time (s): ``pred`` against
+    ``gt``, both (T, 15, 3)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    pred, gt = validate_joints(pred), validate_joints(gt)
+    if pred.shape != gt.shape:
+        raise ViolinistError(f"prediction {pred.shape} and ground truth {gt.shape} differ")
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ViolinistError(f"the wrist plot must be a .png file, got {path.name}")
+    t = np.arange(len(gt)) / fps
+    figure = Figure(figsize=WRIST_PLOT_INCHES, dpi=WRIST_PLOT_DPI)
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(3, 1, sharex=True)
+    wrist = JOINT_INDEX["right_wrist"]
+    for axis, (ax, name) in enumerate(zip(axes, AXIS_NAMES)):
+        ax.plot(t, gt[:, wrist, axis], color="black", linewidth=0.8, label="ground truth")
+        ax.plot(t, pred[:, wrist, axis], color="tab:red", linewidth=0.8, label="A2B")
+        ax.set_ylabel(f"{name} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[0].set_title(title or "right wrist")
+    axes[-1].set_xlabel("time (s)")
+    figure.tight_layout()
+    return _atomic_write(path, lambda p: figure.savefig(p, format="png", dpi=WRIST_PLOT_DPI))
+
+
+def keyframe_indices(frames: int, n: int = FIGURE_KEYFRAMES) -> np.ndarray:
+    """``n`` evenly spaced frames strictly inside ``[0, frames)`` (the lead-in and the ending
+    are left out)."""
+    if frames < n or n < 1:
+        raise ViolinistError(f"cannot take {n} key frames from {frames} frames")
+    return np.round(np.linspace(0, frames - 1, n + 2)[1:-1]).astype(int)
+
+
+def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
+               n_keyframes: int = FIGURE_KEYFRAMES) -> Path:
+    """Render each labelled skeleton (T, 15, 3), all of one length, on the shipped body at
+    ``n_keyframes`` key frames: one row per skeleton, one column per key frame, the figure
+    colour preset (torso green, left arm blue, right arm red); a PNG."""
+    import imageio.v3 as iio
+
+    from sim.body import Violinist
+    from sim.ik import retarget_skeleton
+    from sim.render import FrameRenderer, LabelStamp, RenderConfig
+
+    if not skeletons:
+        raise ViolinistError("no skeletons to render")
+    lengths = {len(s) for s in skeletons.values()}
+    if len(lengths) != 1:
+        raise ViolinistError(f"skeletons differ in length: {sorted(lengths)}")
+    frames = keyframe_indices(lengths.pop(), n_keyframes)
+    violinist = Violinist()
+    width, height = FIGURE_PANEL_PX
+    config = RenderConfig(width=width, height=height, preset="figure")
+    rows = []
+    with FrameRenderer(violinist.model, config) as renderer:
+        for label, joints in skeletons.items():
+            qpos = retarget_skeleton(violinist, validate_joints(joints)[frames],
+                                     steps_per_frame=RETARGET_STEPS)
+            row = np.concatenate([renderer.render(q) for q in qpos], axis=1)
+            LabelStamp(f"{label}", height).stamp(row)
+            rows.append(row)
+    image = np.concatenate(rows, axis=0)
+    return _atomic_write(Path(path), lambda p: iio.imwrite(p, image, extension=".png"))
+
+
+__all__ = [
+    "A2B_COLUMNS", "A2B_ROW", "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW", "Take",
+    "a2b_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
+    "mean_pose", "pick_other", "plot_right_wrist", "refiner_rows", "write_table",
+]
