@@ -7,7 +7,7 @@ export MUJOCO_GL ?= egl
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.cache/numba
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test test-slow bench venv clean
+.PHONY: demo test test-slow bench venv clean a2b-checkpoint ddpg-checkpoint
 
 venv: $(STAMP)
 
@@ -28,6 +28,16 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/violinist bench
+
+# Reproduce the shipped A2B checkpoint (performer data from ../shared, then training).
+SHARED_DATA ?= ../shared/data/bach-violin
+BWV1004 := $(foreach k,1 2 3 4,--score $(SHARED_DATA)/scores/bwv1004/bwv1004_mov$(k).mxl)
+a2b-checkpoint: $(STAMP)
+	$(BIN)/violinist synth --bach-violin $(SHARED_DATA) --same-body -o data/a2b/bach-same --no-progress
+	$(BIN)/violinist synth $(BWV1004) --violinists 2 --same-body -o data/a2b/bwv1004-same --no-progress
+	$(BIN)/violinist train a2b --data data/a2b/bach-same --data data/a2b/bwv1004-same \
+	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
+	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
 
 clean:
 	rm -rf $(VENV) out .cache

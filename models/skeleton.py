@@ -174,6 +174,12 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
     return np.linalg.norm(joints[:, children] - joints[:, parents], axis=-1)
 
 
+NORMALIZER_MIN_STD = 0.01
+"""Metres: the smallest per-coordinate std a Normalizer divides by. Joints that barely move in
+the training motion (legs, hip) would otherwise be scaled up ~100x, and a few millimetres of
+body difference between pieces would dominate the loss."""
+
+
 @dataclass(frozen=True)
 class Normalizer:
     """Per-coordinate z-score of root-centred keypoints, flattened to 45 values.
@@ -185,7 +191,7 @@ class Normalizer:
     std: np.ndarray
 
     @classmethod
-    def fit(cls, joints: np.ndarray, eps: float = 1e-4) -> "Normalizer":
+    def fit(cls, joints: np.ndarray, eps: float = NORMALIZER_MIN_STD) -> "Normalizer":
         flat = root_centre(joints).reshape(len(joints), -1)
         return cls(mean=flat.mean(0).astype(np.float32),
                    std=np.maximum(flat.std(0), eps).astype(np.float32))

@@ -11,7 +11,7 @@ import pytest
 from models import skeleton
 from models.errors import SkeletonError
 from models.skeleton import (BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, PARTS, PCA,
-                             Normalizer, SkeletonSequence, atomic_write_npz, bone_lengths,
+                             NORMALIZER_MIN_STD, Normalizer, SkeletonSequence, atomic_write_npz, bone_lengths,
                              root_centre, validate_joints)
 
 
@@ -210,10 +210,11 @@ def test_normalizer_fit_transform_inverse():
     norm = Normalizer.fit(joints)
     flat = norm.transform(joints)
     assert flat.shape == (50, 45) and flat.dtype == np.float32
-    moving = norm.std > 1e-3  # the hip is 0 after centring: its std floors at eps
+    moving = norm.std > NORMALIZER_MIN_STD  # the hip is 0 after centring: its std floors
+    assert moving.sum() == 42
     assert np.allclose(flat.mean(0), 0.0, atol=1e-4)
     assert np.allclose(flat.std(0)[moving], 1.0, atol=1e-3)
-    assert np.allclose(norm.std[:3], 1e-4)
+    assert np.allclose(norm.std[:3], NORMALIZER_MIN_STD)
     assert np.allclose(norm.inverse(flat), root_centre(joints), atol=1e-5)
 
 

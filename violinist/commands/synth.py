@@ -38,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed of the performers' styles, motion and synthesis")
     parser.add_argument("--max-seconds", type=float, default=None, metavar="S",
                         help="cut every piece to its first S seconds")
+    parser.add_argument("--same-body", action="store_true",
+                        help="every violinist plays on the shipped body (styles still differ); "
+                             "the A2B training data uses this, since the pipeline puts A2B's "
+                             "motion on that body")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -111,6 +115,7 @@ class _Job:
 def _jobs(args: argparse.Namespace) -> list[_Job]:
     """Every (piece, violinist) pair the arguments ask for; one-line errors for bad input."""
     import zlib
+    from dataclasses import replace
 
     from models.datasets import load_bach_violin
     from models.excerpts import builtin_excerpt
@@ -127,11 +132,15 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
         raise _error("nothing to synthesize: give --bach-violin DIR, --score FILE or "
                      "--builtin NAME")
 
+    def styled(seed: int):
+        style = random_style(seed)
+        return replace(style, body=None) if args.same_body else style
+
     jobs: list[_Job] = []
     if args.bach_violin is not None:
         for rec in load_bach_violin(args.bach_violin):
             person = rec.collection
-            style = random_style(_mix(args.seed, zlib.crc32(person.encode("utf-8"))))
+            style = styled(_mix(args.seed, zlib.crc32(person.encode("utf-8"))))
             jobs.append(_Job(rec.name, rec.piece, person, rec.notes, style,
                              seed=_mix(args.seed, zlib.crc32(rec.name.encode("utf-8"))),
                              recording=rec))
@@ -149,7 +158,7 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
         seen.add(piece)
     # One violinist's pieces in a row: the performer's per-body setup is built once each.
     for k in range(args.violinists):
-        style = random_style(_mix(args.seed, STYLE_SEED_SALT + k))
+        style = styled(_mix(args.seed, STYLE_SEED_SALT + k))
         for piece, notes in pieces:
             jobs.append(_Job(f"{piece}_performer-{k}", piece, f"performer-{k}", notes, style,
                              seed=_mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8")))))
