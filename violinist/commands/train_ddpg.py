@@ -35,9 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"environment steps (default {DEFAULT_STEPS})")
     parser.add_argument("--td3", action="store_true", help="TD3 instead of DDPG")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--action-mode", choices=("absolute", "increment"), default="absolute")
+    parser.add_argument("--action-mode", choices=("absolute", "increment", "residual"), default="absolute")
     parser.add_argument("--episode-frames", type=int, default=None,
                         help="frames per training episode (default: ArmEnvConfig's)")
+    parser.add_argument("--max-minutes", type=float, default=None,
+                        help="stop at the first evaluation after this much training time")
     parser.add_argument("--eval-every", type=int, default=DEFAULT_EVAL_EVERY)
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
                         help=f"policy file (default {DEFAULT_OUT}); .json and .png beside it")
@@ -88,6 +90,7 @@ def _performer_motion(root: Path, styles: int, seed: int):
 
 
 def run(args: argparse.Namespace) -> int:
+    import copy
     import json
     import shlex
     import sys
@@ -135,30 +138,44 @@ def run(args: argparse.Namespace) -> int:
     config = DDPGConfig(td3=args.td3, seed=args.seed, normalize_obs=True)
 
     started = time.perf_counter()
+
+    best: dict = {}
+
+    def keep_best_and_check_time(record, agent) -> bool:
+        # DDPG's evaluation return can fall again late in training: keep the best actor.
+        if not best or record.mean_return > best["record"].mean_return:
+            best.update(record=record, state=copy.deepcopy(agent.state_dict()))
+        return (args.max_minutes is not None
+                and time.perf_counter() - started > 60.0 * args.max_minutes)
+
     agent, history = train_ddpg(
         lambda: BowingArmEnv(train, config=env_config),
         config, total_steps=args.steps,
         eval_env_fn=lambda: BowingArmEnv(held, config=eval_config),
         eval_every=args.eval_every, eval_episodes=DEFAULT_EVAL_EPISODES,
-        progress=not args.no_progress)
+        progress=not args.no_progress, callback=keep_best_and_check_time)
     train_s = time.perf_counter() - started
+    agent.load_state_dict(best["state"])
 
     # Whole held-out sequences, through the same rollout the pipeline uses: DDPG vs IK.
     from policies.rollout import PolicyRefiner
 
     policy = PolicyRefiner(agent, env_config)
     metrics: dict[str, float] = {}
-    for name, refiner in (("ddpg" if not args.td3 else "td3", policy), ("ik", IKRefiner())):
-        results = [refine_right_arm(j, refiner, config=env_config) for j in held]
+    for name, refiner, cfg in (("td3" if args.td3 else "ddpg", policy, env_config),
+                               ("ik", IKRefiner(), ArmEnvConfig())):
+        results = [refine_right_arm(j, refiner, config=cfg) for j in held]
         metrics[f"{name}_wrist_error_cm"] = float(sum(r.mean_wrist_error_cm for r in results)
                                                   / len(results))
         metrics[f"{name}_elbow_error_cm"] = float(sum(r.mean_elbow_error_cm for r in results)
                                                   / len(results))
-    last = history[-1]
-    metrics["eval_wrist_error_cm"] = last.info_means.get("wrist_error_cm", float("nan"))
-    metrics["eval_elbow_error_cm"] = last.info_means.get("elbow_error_cm", float("nan"))
+    chosen = best["record"]
+    metrics["selected_step"] = chosen.step
+    metrics["eval_wrist_error_cm"] = chosen.info_means.get("wrist_error_cm", float("nan"))
+    metrics["eval_elbow_error_cm"] = chosen.info_means.get("elbow_error_cm", float("nan"))
     metrics["train_seconds"] = train_s
-    metrics["env_steps_per_s"] = args.steps / train_s
+    metrics["env_steps"] = history[-1].step
+    metrics["env_steps_per_s"] = history[-1].step / train_s
 
     manifest = {
         "version": MANIFEST_VERSION,
@@ -166,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         "command": "violinist " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "metrics": metrics,
         "seed": args.seed,
-        "steps": args.steps,
+        "steps": history[-1].step,
         "algorithm": "td3" if args.td3 else "ddpg",
         "env_config": asdict(env_config),
         "history": [{"step": r.step, "mean_return": r.mean_return, **r.info_means}

@@ -1,0 +1,169 @@
+"""Raw A2B against A2B refined by IK and by the DDPG policy, on the same pieces and metrics.
+
+:func:`compare_refiners` runs every refiner on each piece's A2B skeleton (the targets) and
+scores the result against the targets (tracking) and the piece's ground truth (L1, bowing
+attacks, range of motion), on its own (jerk, spikes) and physically (joint-limit violations,
+right-arm bone-length std, bow on string). :func:`write_comparison` writes Markdown + JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models.errors import ViolinistError
+from models.metrics import (bowing_attack_f1, bone_length_std, format_table, l1, mean_jerk,
+                            range_of_motion_ratio, spike_count)
+from models.skeleton import BONES, JOINT_INDEX, RIGHT_WRIST, validate_joints
+from policies.rollout import RefinedArm, refine_right_arm
+
+RAW_ROW = "A2B (raw)"
+IK_ROW = "A2B + IK"
+DDPG_ROW = "A2B + DDPG"
+LIMIT_TOLERANCE_DEG = 1.0
+"""A joint counts as violating its limit when it is more than this past it (degrees)."""
+RIGHT_ARM_BONES = tuple(i for i, (p, c) in enumerate(BONES)
+                        if c in (JOINT_INDEX["right_elbow"], JOINT_INDEX["right_wrist"]))
+"""Indices into BONES of the upper arm and forearm."""
+
+COLUMNS = ("wrist err (cm)", "elbow err (cm)", "L1 to GT (m)", "attack F1", "ROM ratio",
+           "jerk (m/s^3)", "spikes", "limit viol.", "arm bone std (mm)", "bow on string")
+"""Column names, in table order: tracking errors to the targets (the A2B skeleton), L1 to the
+ground truth, bowing-attack F1 (right wrist, +-3 frames), right-wrist range-of-motion ratio to
+the ground truth, mean right-wrist jerk, right-wrist spikes (frames faster than the spike
+threshold), joint-limit violations (joint-frames > 1 degree past a limit), mean std of the
+upper-arm and forearm lengths, fraction of frames with the bow hair on a string."""
+SUMMED = {"spikes", "limit viol."}
+"""Columns summed over pieces; the others are averaged with frame weights."""
+
+
+def limit_violations(arm_qpos: np.ndarray, ranges: np.ndarray,
+                     tolerance_deg: float = LIMIT_TOLERANCE_DEG) -> int:
+    """Joint-frames of ``arm_qpos`` (T, 7) more than ``tolerance_deg`` outside ``ranges`` (7, 2)."""
+    tol = np.deg2rad(tolerance_deg)
+    q = np.asarray(arm_qpos, dtype=np.float64)
+    return int(np.count_nonzero((q < ranges[:, 0] - tol) | (q > ranges[:, 1] + tol)))
+
+
+def bow_on_string_ratio(result: RefinedArm, mount: np.ndarray, *,
+                        gravity_compensation: bool = True) -> float:
+    """Fraction of frames in which the simulated bow hair touches a string."""
+    import mujoco
+
+    from policies.rollout import cached_arm_model
+    from sim.bow import bow_contact
+
+    model = cached_arm_model(gravity_compensation)
+    data = mujoco.MjData(model)
+    mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "mount")])
+    touching = 0
+    for q, m in zip(result.arm_qpos, mount):
+        data.qpos[:] = q
+        data.mocap_pos[mocap], data.mocap_quat[mocap] = m[:3], m[3:]
+        mujoco.mj_kinematics(model, data)
+        touching += bow_contact(model, data).touching
+    return touching / len(result.arm_qpos)
+
+
+def _motion_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
+    return {
+        "L1 to GT (m)": l1(pred, gt),
+        "attack F1": bowing_attack_f1(pred, gt)["f1"],
+        "ROM ratio": range_of_motion_ratio(pred, gt),
+        "jerk (m/s^3)": mean_jerk(pred, joint=RIGHT_WRIST),
+        "spikes": float(spike_count(pred)),
+    }
+
+
+def _arm_bone_std_mm(seq: np.ndarray) -> float:
+    return 1000.0 * float(np.mean(bone_length_std(seq)[list(RIGHT_ARM_BONES)]))
+
+
+def compare_refiners(pieces: Sequence[tuple[str, np.ndarray, np.ndarray]], policy: Any, *,
+                     ik: bool = True, extra: Mapping[str, Any] | None = None,
+                     config: Any = None, mounts: Sequence[np.ndarray] | None = None
+                     ) -> dict[str, dict[str, float]]:
+    """Score raw A2B, A2B + IK and A2B + ``policy`` on ``pieces``.
+
+    ``pieces``: (name, ground truth (T, 15, 3), A2B skeleton (T, 15, 3)) with T >= 4;
+    ``policy``: the DDPG refiner (see :func:`policies.rollout.refine_right_arm`), or None to
+    leave its row out; ``extra``: more rows as ``{row name: refiner}`` (e.g. a TD3 policy);
+    ``config``: the arm environment for every refiner (default: each refiner's own);
+    ``mounts``: per piece, the shoulder mount poses (T, 7) (e.g.
+    :func:`policies.rollout.mount_from_body` of the body retargeted to the A2B skeleton, as
+    the pipeline does); default: read off each A2B skeleton.
+    Returns ``{row: {column: value}}`` with :data:`COLUMNS` (raw A2B has no physical columns
+    but its bone std); per-piece values are frame-weighted means, spikes and violations sums.
+    """
+    from policies.ik_baseline import IKRefiner
+    from sim.arm_env import ArmSim, ArmEnvConfig, mount_from_skeleton
+    from policies.rollout import cached_arm_model
+
+    if not pieces:
+        raise ViolinistError("no pieces to compare")
+    refiners: dict[str, Any] = {}
+    if ik:
+        refiners[IK_ROW] = IKRefiner()
+    if policy is not None:
+        refiners[DDPG_ROW] = policy
+    refiners.update(extra or {})
+    per_row: dict[str, list[tuple[int, dict[str, float]]]] = {RAW_ROW: []}
+    per_row.update({row: [] for row in refiners})
+    if mounts is not None and len(mounts) != len(pieces):
+        raise ViolinistError(f"{len(mounts)} mount sequences for {len(pieces)} pieces")
+    for k, (name, gt, a2b) in enumerate(pieces):
+        gt, a2b = validate_joints(gt), validate_joints(a2b)
+        if gt.shape != a2b.shape or len(gt) < 4:
+            raise ViolinistError(f"piece {name!r}: ground truth {gt.shape} and A2B {a2b.shape} "
+                                 "must have the same shape with at least 4 frames")
+        T = len(gt)
+        raw = {"wrist err (cm)": 0.0, "elbow err (cm)": 0.0, **_motion_metrics(a2b, gt),
+               "arm bone std (mm)": _arm_bone_std_mm(a2b)}
+        per_row[RAW_ROW].append((T, raw))
+        mount = mount_from_skeleton(a2b) if mounts is None else np.asarray(mounts[k])
+        for row, refiner in refiners.items():
+            cfg = config or getattr(refiner, "config", None) or ArmEnvConfig()
+            result = refine_right_arm(a2b, refiner, mount=mount, config=cfg)
+            ranges = ArmSim(cached_arm_model(bool(cfg.gravity_compensation))).range
+            metrics = {"wrist err (cm)": result.mean_wrist_error_cm,
+                       "elbow err (cm)": result.mean_elbow_error_cm,
+                       **_motion_metrics(result.skeleton, gt),
+                       "limit viol.": float(limit_violations(result.arm_qpos, ranges)),
+                       "arm bone std (mm)": _arm_bone_std_mm(result.skeleton),
+                       "bow on string": bow_on_string_ratio(
+                           result, mount, gravity_compensation=bool(cfg.gravity_compensation))}
+            per_row[row].append((T, metrics))
+    return {row: _aggregate(items) for row, items in per_row.items()}
+
+
+def _aggregate(items: list[tuple[int, dict[str, float]]]) -> dict[str, float]:
+    total = sum(T for T, _ in items)
+    out: dict[str, float] = {}
+    for column in COLUMNS:
+        values = [(T, m[column]) for T, m in items if column in m]
+        if not values:
+            continue
+        if column in SUMMED:
+            out[column] = float(sum(v for _, v in values))
+        else:
+            out[column] = float(sum(T * v for T, v in values) / total)
+    return out
+
+
+def write_comparison(rows: Mapping[str, Mapping[str, float]], out_dir: str | os.PathLike, *,
+                     stem: str = "refiners", meta: Mapping[str, Any] | None = None
+                     ) -> tuple[Path, Path]:
+    """Write ``<stem>.md`` (Markdown table) and ``<stem>.json`` ({"rows", "meta"}) -> paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / f"{stem}.md"
+    js = out / f"{stem}.json"
+    md.write_text(format_table({r: dict(v) for r, v in rows.items()}) + "\n")
+    js.write_text(json.dumps({"rows": rows, "meta": dict(meta or {})}, indent=2,
+                             allow_nan=True) + "\n")
+    return md, js

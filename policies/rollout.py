@@ -1,0 +1,273 @@
+"""Refine a skeleton's bowing arm by simulation: one rollout loop for every refiner.
+
+- :class:`Refiner`: the interface a tracker offers (``reset(tracker)``, ``act(obs)``);
+  :class:`PolicyRefiner` (a trained DDPG/TD3 actor, NumPy forward) and
+  :class:`policies.ik_baseline.IKRefiner` both satisfy it.
+- :func:`refine_right_arm`: targets (T, 15, 3) -> :class:`RefinedArm` (the skeleton with the
+  simulated right arm, the arm's joint angles in the body's ``RIGHT_ARM_JOINTS`` convention,
+  tracking errors). Per frame: one actor forward and one ``mj_step(nstep=20)``.
+- :func:`mount_from_body`: mount poses from a full-body qpos trajectory, so that the arm hangs
+  from the body's own thorax; :func:`load_refiner`: a policy file -> :class:`PolicyRefiner`.
+- :func:`rollout_bench`: rollout time beside a bare ``mj_step`` loop, and training throughput.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from dataclasses import dataclass, fields
+from typing import Any, Protocol
+
+import numpy as np
+
+from models.errors import CheckpointError, ViolinistError
+from models.skeleton import JOINT_INDEX, validate_joints
+from sim.arm_env import (SHOULDER, ArmEnvConfig, ArmSim, ArmTracker, arm_targets,
+                         build_arm_model, home_arm_qpos, initial_arm_qpos, mount_from_skeleton)
+from sim.body import RIGHT_ARM_JOINTS, BodyScale, Violinist
+
+ARM_POINTS = (JOINT_INDEX["right_shoulder"], JOINT_INDEX["right_elbow"],
+              JOINT_INDEX["right_wrist"])
+THORAX_BODY = "thorax"
+SHIPPED_POLICY = "ddpg_bowing_arm.pt"
+"""The shipped policy's file name under assets/checkpoints."""
+BENCH_FRAMES = 5400
+"""3 minutes at 30 fps."""
+BENCH_TRAIN_STEPS = 300
+"""Environment steps (each with one update) timed for the training throughput."""
+
+
+class Refiner(Protocol):
+    """Something that drives the arm: told the tracker at a sequence's start, then asked for
+    one action (7,) in [-1, 1] per frame from the observation."""
+
+    def reset(self, tracker: ArmTracker) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class PolicyRefiner:
+    """A trained actor as a :class:`Refiner`; ``config`` is the environment it was trained in."""
+
+    kind = "ddpg"
+
+    def __init__(self, actor: Any, config: ArmEnvConfig | None = None,
+                 manifest: dict | None = None) -> None:
+        self.actor = actor.numpy_actor() if hasattr(actor, "numpy_actor") else actor
+        self.config = config or ArmEnvConfig()
+        self.manifest = dict(manifest or {})
+
+    def reset(self, tracker: ArmTracker) -> None:
+        expected, given = self.actor.weights[0].shape[0], len(tracker.layout.names)
+        if expected != given:
+            raise CheckpointError(f"policy expects {expected} observations, the arm "
+                                  f"environment gives {given}")
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.actor(obs)
+
+
+def env_config_from_manifest(manifest: dict) -> ArmEnvConfig:
+    """The ArmEnvConfig stored in a policy manifest (``env_config``), defaults for the rest."""
+    stored = manifest.get("env_config") or {}
+    names = {f.name for f in fields(ArmEnvConfig)}
+    try:
+        return ArmEnvConfig(**{k: v for k, v in stored.items() if k in names})
+    except (TypeError, ViolinistError) as exc:
+        raise CheckpointError(f"policy manifest has a bad env_config: {exc}") from None
+
+
+def load_refiner(path: str | os.PathLike) -> PolicyRefiner:
+    """Read a policy file (``policies.train.save_policy``) -> a :class:`PolicyRefiner`."""
+    from policies.train import load_policy
+
+    agent, manifest = load_policy(path)
+    return PolicyRefiner(agent, env_config_from_manifest(manifest), manifest)
+
+
+@dataclass(frozen=True)
+class RefinedArm:
+    """The result of a rollout over T frames."""
+
+    skeleton: np.ndarray
+    """(T, 15, 3) float32 m: the targets with the right shoulder/elbow/wrist from the simulation
+    (placed at the targets' right shoulder)."""
+    arm_qpos: np.ndarray
+    """(T, 7) rad: the arm's joint angles, in sim.body.RIGHT_ARM_JOINTS order and convention."""
+    ctrl: np.ndarray
+    """(T, 7) rad: the actuator targets held during the step into each frame (frame 0: the
+    initial pose)."""
+    elbow_error: np.ndarray
+    """(T,) m: simulated elbow to its target (in the mount frame)."""
+    wrist_error: np.ndarray
+    """(T,) m: simulated wrist to its target."""
+
+    @property
+    def mean_elbow_error_cm(self) -> float:
+        return 100.0 * float(self.elbow_error.mean())
+
+    @property
+    def mean_wrist_error_cm(self) -> float:
+        return 100.0 * float(self.wrist_error.mean())
+
+
+@functools.lru_cache(maxsize=4)
+def cached_arm_model(gravity_compensation: bool = True, scale: BodyScale | None = None):
+    """The arm model (:func:`sim.arm_env.build_arm_model`), built once per argument set."""
+    return build_arm_model(gravity_compensation=gravity_compensation, scale=scale)
+
+
+@functools.lru_cache(maxsize=1)
+def _home_arm_qpos() -> np.ndarray:
+    return home_arm_qpos()
+
+
+def _as_refiner(policy: Any) -> Refiner:
+    if hasattr(policy, "act") and hasattr(policy, "reset") and not hasattr(policy, "critics"):
+        return policy
+    if hasattr(policy, "numpy_actor"):  # a DDPGAgent
+        return PolicyRefiner(policy)
+    raise ViolinistError(f"cannot refine with a {type(policy).__name__}: need a Refiner "
+                         "(reset/act), a PolicyRefiner or a DDPGAgent")
+
+
+def refine_right_arm(targets: np.ndarray, policy: Any, *, mount: np.ndarray | None = None,
+                     config: ArmEnvConfig | None = None,
+                     initial_qpos: np.ndarray | None = None,
+                     scale: BodyScale | None = None) -> RefinedArm:
+    """Drive the simulated right arm along a skeleton's right elbow and wrist.
+
+    ``targets`` (T, 15, 3) m; ``policy`` a :class:`Refiner` (e.g. from :func:`load_refiner`,
+    or :class:`policies.ik_baseline.IKRefiner`) or a DDPGAgent; ``mount`` (T, 7) shoulder
+    positions + thorax quaternions (default: read off the targets, see
+    :func:`sim.arm_env.mount_from_skeleton`); ``config`` the environment (default: the
+    policy's own, else ArmEnvConfig()); ``initial_qpos`` (7,) the first frame's arm pose
+    (default: IK on the first frame); ``scale`` the body's segment lengths when it is not the
+    shipped body (``BodyScale.of(violinist.model)``). The arm starts at rest.
+    """
+    joints = validate_joints(targets)
+    T = len(joints)
+    refiner = _as_refiner(policy)
+    config = config or getattr(refiner, "config", None) or ArmEnvConfig()
+    mount = mount_from_skeleton(joints) if mount is None else np.asarray(mount, np.float64)
+    rel = arm_targets(joints, mount)
+    arm = ArmSim(cached_arm_model(bool(config.gravity_compensation), scale))
+    tracker = ArmTracker(arm, config, _home_arm_qpos())
+    tracker.load(rel, mount)
+    if initial_qpos is None:
+        q0 = initial_arm_qpos(arm.model, rel[0], tracker.home)
+    else:
+        q0 = np.asarray(initial_qpos, dtype=np.float64).reshape(len(RIGHT_ARM_JOINTS))
+    obs = tracker.start(0, q0)
+    refiner.reset(tracker)
+
+    qpos = np.empty((T, len(RIGHT_ARM_JOINTS)))
+    ctrl = np.empty_like(qpos)
+    points = np.empty((T, 2, 3))
+    errors = np.empty((T, 2))
+    qpos[0], ctrl[0] = arm.data.qpos, arm.data.ctrl
+    points[0] = tracker.points
+    errors[0] = np.linalg.norm(points[0] - rel[0], axis=1)
+    data = arm.data
+    for t in range(1, T):
+        _, errors[t] = tracker.advance(refiner.act(obs))
+        qpos[t], ctrl[t], points[t] = data.qpos, data.ctrl, tracker.points
+        obs = tracker.observation()
+    if not np.all(np.isfinite(qpos)):
+        raise ViolinistError("the arm simulation diverged during the rollout")
+
+    # Back to world axes, hung from the targets' own right shoulder.
+    from sim.arm_env import mount_rotations
+
+    world = np.einsum("tij,tpj->tpi", mount_rotations(mount), points)
+    skeleton = joints.astype(np.float64).copy()
+    shoulder = skeleton[:, ARM_POINTS[0]]
+    skeleton[:, ARM_POINTS[1]] = shoulder + world[:, 0]
+    skeleton[:, ARM_POINTS[2]] = shoulder + world[:, 1]
+    return RefinedArm(skeleton=skeleton.astype(np.float32), arm_qpos=qpos, ctrl=ctrl,
+                      elbow_error=errors[:, 0], wrist_error=errors[:, 1])
+
+
+def mount_from_body(violinist: Violinist, qpos: np.ndarray) -> np.ndarray:
+    """Mount poses (T, 7) from body poses (T, nq): the right shoulder site's world position and
+    the thorax body's orientation, so the simulated arm hangs from the body's own thorax.
+
+    Uses ``violinist.data`` (its qpos is overwritten).
+    """
+    import mujoco
+
+    qpos = np.asarray(qpos, dtype=np.float64)
+    model, data = violinist.model, violinist.data
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ViolinistError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
+    shoulder = violinist.site_id(SHOULDER)
+    thorax = violinist.body_id(THORAX_BODY)
+    out = np.empty((len(qpos), 7))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out[t, :3] = data.site_xpos[shoulder]
+        out[t, 3:] = data.xquat[thorax]
+    return out
+
+
+def rollout_bench(frames: int = BENCH_FRAMES, *, seed: int = 0,
+                  train_steps: int = BENCH_TRAIN_STEPS,
+                  policy_path: str | os.PathLike | None = None) -> dict[str, float]:
+    """Time a rollout of ``frames`` frames on synthetic targets beside a bare loop of
+    ``frames`` ``mj_step(nstep=20)`` calls on the same arm -> ``rollout_s``, ``bare_step_s``,
+    ``train_steps_per_s`` (env step + one DDPG update, fresh agent of the default size).
+
+    The rollout runs the policy at ``policy_path`` (default: the shipped policy when it is
+    there, else a fresh actor of the default size in the default environment)."""
+    import mujoco
+    import torch
+
+    from policies.ddpg import DDPGAgent, DDPGConfig, ReplayBuffer
+    from sim.arm_env import SUBSTEPS, BowingArmEnv, synthetic_targets
+
+    if frames < 11 or train_steps < 1:
+        raise ViolinistError(f"need frames >= 11 and train_steps >= 1, got {frames}, {train_steps}")
+    targets = synthetic_targets(1, frames, seed=seed)[0]
+    env = BowingArmEnv(synthetic_targets(1, 400, seed=seed))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        agent = DDPGAgent.from_spaces(env.observation_space, env.action_space,
+                                      DDPGConfig(normalize_obs=True, seed=seed))
+    import assets
+
+    shipped = assets.CHECKPOINT_DIR / SHIPPED_POLICY
+    if policy_path is None and shipped.is_file():
+        policy_path = shipped
+    refiner = load_refiner(policy_path) if policy_path is not None else PolicyRefiner(agent)
+    refine_right_arm(targets[:10], refiner)  # warm-up (model build, caches)
+    start = time.perf_counter()
+    refine_right_arm(targets, refiner)
+    rollout_s = time.perf_counter() - start
+
+    model = cached_arm_model(True)
+    data = mujoco.MjData(model)
+    ctrl = np.asarray(_home_arm_qpos())
+    start = time.perf_counter()
+    for _ in range(frames):
+        data.ctrl[:] = ctrl
+        mujoco.mj_step(model, data, nstep=SUBSTEPS)
+    bare_s = time.perf_counter() - start
+
+    buffer = ReplayBuffer(agent.obs_dim, agent.action_dim, 10_000, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(agent.config.batch_size):
+        nxt, r, term, trunc, _ = env.step(rng.uniform(-1, 1, agent.action_dim))
+        buffer.add(obs, rng.uniform(-1, 1, agent.action_dim), r, nxt, term, trunc)
+        obs = env.reset()[0] if trunc else nxt
+    start = time.perf_counter()
+    for _ in range(train_steps):
+        action = agent.act(obs, explore=True)
+        nxt, r, term, trunc, _ = env.step(action)
+        buffer.add(obs, action, r, nxt, term, trunc)
+        obs = env.reset()[0] if trunc else nxt
+        agent.update(buffer.sample(agent.config.batch_size))
+    train_sps = train_steps / (time.perf_counter() - start)
+    return {"rollout_s": rollout_s, "bare_step_s": bare_s, "train_steps_per_s": train_sps}

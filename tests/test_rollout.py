@@ -1,0 +1,170 @@
+"""Rollouts: the IK baseline and DDPG policies through one loop, body-consistent joint angles,
+mounts from the body, policy files, the speed bench."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models.errors import CheckpointError, ViolinistError
+from models.metrics import bone_length_std
+from models.skeleton import JOINT_INDEX
+from policies.ddpg import DDPGAgent, DDPGConfig
+from policies.ik_baseline import IKRefiner
+from policies.rollout import (PolicyRefiner, load_refiner, mount_from_body, refine_right_arm,
+                              rollout_bench)
+from sim.arm_env import ArmEnvConfig, BowingArmEnv, mount_from_skeleton, synthetic_targets
+from sim.body import RIGHT_ARM_JOINTS, Violinist
+
+ARM = [JOINT_INDEX[n] for n in ("right_shoulder", "right_elbow", "right_wrist")]
+OTHERS = [j for j in range(15) if j not in ARM[1:]]
+
+
+@pytest.fixture(scope="module")
+def body_motion():
+    """A body trajectory with a swaying torso and a bowing arm: (violinist, qpos, skeleton)."""
+    body = Violinist()
+    skeleton = synthetic_targets(1, 90, seed=11, violinist=body)[0]
+    # Rebuild the qpos the synthetic skeleton came from by retargeting the body to it.
+    from sim.ik import retarget_skeleton
+
+    qpos = retarget_skeleton(body, skeleton)
+    return body, qpos, body.skeleton_sequence(qpos)
+
+
+def _agent(obs_dim: int = 51, seed: int = 0) -> DDPGAgent:
+    import torch
+
+    torch.manual_seed(seed)
+    return DDPGAgent(obs_dim, -np.ones(7), np.ones(7), DDPGConfig(hidden_sizes=(32, 32),
+                                                                   normalize_obs=True))
+
+
+def test_mount_from_body_matches_mount_from_its_skeleton(body_motion):
+    body, qpos, skeleton = body_motion
+    a = mount_from_body(body, qpos)
+    b = mount_from_skeleton(skeleton)
+    np.testing.assert_allclose(a[:, :3], b[:, :3], atol=1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(a[:, 3:] * b[:, 3:], axis=1)), 1.0, atol=1e-6)
+
+
+def test_ik_refinement_tracks_and_arm_qpos_fits_the_body(body_motion):
+    body, qpos, skeleton = body_motion
+    result = refine_right_arm(skeleton, IKRefiner(), mount=mount_from_body(body, qpos))
+    T = len(skeleton)
+    assert result.skeleton.shape == (T, 15, 3) and result.arm_qpos.shape == (T, 7)
+    np.testing.assert_array_equal(result.skeleton[:, OTHERS], skeleton[:, OTHERS])
+    assert result.mean_wrist_error_cm < 4.0 and result.mean_elbow_error_cm < 4.0
+    assert result.wrist_error[0] < 1e-3  # the first frame starts in the IK pose
+    # Upper arm and forearm keep their lengths exactly.
+    assert np.all(bone_length_std(result.skeleton.astype(np.float64))[[11, 12]] < 1e-4)
+    # Put into the whole body, the arm angles give the refined skeleton's arm.
+    full = qpos.copy()
+    full[:, body.qpos_addresses(RIGHT_ARM_JOINTS)] = result.arm_qpos
+    np.testing.assert_allclose(body.skeleton_sequence(full)[:, ARM], result.skeleton[:, ARM],
+                               atol=1e-5)
+
+
+def test_ik_without_gravity_compensation_sags():
+    targets = synthetic_targets(1, 60, seed=2)[0]
+    with_ff = refine_right_arm(targets, IKRefiner(), config=ArmEnvConfig())
+    without = refine_right_arm(targets, IKRefiner(),
+                               config=ArmEnvConfig(gravity_compensation=False))
+    assert not np.allclose(with_ff.arm_qpos, without.arm_qpos)
+    assert with_ff.mean_wrist_error_cm < 5.0 and without.mean_wrist_error_cm < 6.0
+
+
+def test_policy_rollout_is_deterministic_and_equals_env_actions():
+    targets = synthetic_targets(1, 40, seed=4)[0]
+    agent = _agent()
+    refiner = PolicyRefiner(agent)
+    a = refine_right_arm(targets, refiner)
+    b = refine_right_arm(targets, agent)  # a bare agent is wrapped the same way
+    np.testing.assert_array_equal(a.arm_qpos, b.arm_qpos)
+    assert np.all(np.isfinite(a.skeleton))
+    # The rollout loop and the environment see the same observations for the same actions.
+    env = BowingArmEnv([targets], config=ArmEnvConfig(episode_frames=39))
+    env.reset(seed=0)
+    env.tracker.load(env.sequences[0][0], env.sequences[0][1])
+    obs = env.tracker.start(0, a.arm_qpos[0])
+    for t in range(1, 6):
+        env.tracker.advance(agent.act(obs, explore=False))
+        obs = env.tracker.observation()
+        np.testing.assert_allclose(env.arm.data.qpos, a.arm_qpos[t], atol=1e-5)
+
+
+def test_policy_file_round_trip(tmp_path):
+    from dataclasses import asdict
+
+    from policies.train import save_policy
+
+    agent = _agent(seed=3)
+    config = ArmEnvConfig(lookahead=3, smoothness_weight=0.01)
+    path = save_policy(agent, tmp_path / "p.pt", {"env_config": asdict(config)})
+    refiner = load_refiner(path)
+    assert refiner.config == config
+    obs = np.random.default_rng(0).normal(size=51).astype(np.float32)
+    np.testing.assert_allclose(refiner.act(obs), agent.act(obs, explore=False), atol=1e-5)
+    with pytest.raises(CheckpointError):
+        load_refiner(tmp_path / "missing.pt")
+
+
+def test_policy_of_the_wrong_size_is_refused():
+    targets = synthetic_targets(1, 20, seed=1)[0]
+    with pytest.raises(CheckpointError):
+        refine_right_arm(targets, PolicyRefiner(_agent(obs_dim=40)))
+    with pytest.raises(ViolinistError):
+        refine_right_arm(targets, object())
+
+
+def test_rollout_bench_reports_its_numbers():
+    numbers = rollout_bench(frames=60, train_steps=5)
+    assert set(numbers) == {"rollout_s", "bare_step_s", "train_steps_per_s"}
+    assert all(v > 0 and np.isfinite(v) for v in numbers.values())
+    with pytest.raises(ViolinistError):
+        rollout_bench(frames=1)
+
+
+@pytest.mark.slow
+def test_rollout_of_three_minutes_speed(tmp_path):
+    from policies.train import save_policy
+
+    # The loop itself (absolute mode: one actor forward + one mj_step(nstep=20) per frame).
+    agent = DDPGAgent(51, -np.ones(7), np.ones(7), DDPGConfig(normalize_obs=True))
+    path = save_policy(agent, tmp_path / "absolute.pt", {"env_config": {}})
+    numbers = rollout_bench(policy_path=path, train_steps=10)
+    assert numbers["rollout_s"] <= 2.0
+    assert numbers["rollout_s"] <= 2.0 * numbers["bare_step_s"] + 0.1
+    # The shipped residual policy also runs the IK plan (2 DLS iterations a frame).
+    assert rollout_bench(train_steps=10)["rollout_s"] <= 3.0
+
+
+def _train(tmp_path, *extra: str) -> dict:
+    import json
+
+    from violinist.cli import main
+
+    out = tmp_path / "policy.pt"
+    code = main(["train", "ddpg", "--synthetic", "4", "--no-progress", "-o", str(out), *extra])
+    assert code == 0
+    assert out.is_file() and out.with_suffix(".png").is_file()
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    for key in ("version", "data", "command", "metrics", "seed", "env_config"):
+        assert key in manifest
+    assert load_refiner(out).config == ArmEnvConfig(**manifest["env_config"])
+    return manifest
+
+
+def test_train_command_writes_policy_manifest_and_curve(tmp_path):
+    manifest = _train(tmp_path, "--steps", "200", "--eval-every", "100", "--episode-frames", "50")
+    assert manifest["steps"] == 200 and manifest["seed"] == 0
+    assert manifest["data"]["synthetic_sequences"] == 4
+    assert [h["step"] for h in manifest["history"]] == [100, 200]
+    assert manifest["metrics"]["ik_wrist_error_cm"] < 5.0
+
+
+@pytest.mark.slow
+def test_short_training_beats_the_untrained_policy(tmp_path):
+    manifest = _train(tmp_path, "--steps", "15000", "--eval-every", "5000")
+    history = manifest["history"]
+    assert history[-1]["wrist_error_cm"] < 0.5 * history[0]["wrist_error_cm"]
