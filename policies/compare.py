@@ -50,9 +50,10 @@ def limit_violations(arm_qpos: np.ndarray, ranges: np.ndarray,
     return int(np.count_nonzero((q < ranges[:, 0] - tol) | (q > ranges[:, 1] + tol)))
 
 
-def bow_on_string_ratio(result: RefinedArm, mount: np.ndarray, *,
+def bow_on_string_ratio(result: RefinedArm | np.ndarray, mount: np.ndarray, *,
                         gravity_compensation: bool = True) -> float:
-    """Fraction of frames in which the simulated bow hair touches a string."""
+    """Fraction of frames in which the simulated bow hair touches a string; ``result`` is a
+    RefinedArm or its arm poses (T, 7)."""
     import mujoco
 
     from policies.rollout import cached_arm_model
@@ -61,13 +62,14 @@ def bow_on_string_ratio(result: RefinedArm, mount: np.ndarray, *,
     model = cached_arm_model(gravity_compensation)
     data = mujoco.MjData(model)
     mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "mount")])
+    arm_qpos = result.arm_qpos if isinstance(result, RefinedArm) else np.asarray(result)
     touching = 0
-    for q, m in zip(result.arm_qpos, mount):
+    for q, m in zip(arm_qpos, mount):
         data.qpos[:] = q
         data.mocap_pos[mocap], data.mocap_quat[mocap] = m[:3], m[3:]
         mujoco.mj_kinematics(model, data)
         touching += bow_contact(model, data).touching
-    return touching / len(result.arm_qpos)
+    return touching / len(arm_qpos)
 
 
 def _motion_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
@@ -86,8 +88,8 @@ def _arm_bone_std_mm(seq: np.ndarray) -> float:
 
 def compare_refiners(pieces: Sequence[tuple[str, np.ndarray, np.ndarray]], policy: Any, *,
                      ik: bool = True, extra: Mapping[str, Any] | None = None,
-                     config: Any = None, mounts: Sequence[np.ndarray] | None = None
-                     ) -> dict[str, dict[str, float]]:
+                     config: Any = None, mounts: Sequence[np.ndarray] | None = None,
+                     bow_placement: bool = True) -> dict[str, dict[str, float]]:
     """Score raw A2B, A2B + IK and A2B + ``policy`` on ``pieces``.
 
     ``pieces``: (name, ground truth (T, 15, 3), A2B skeleton (T, 15, 3)) with T >= 4;
@@ -97,12 +99,16 @@ def compare_refiners(pieces: Sequence[tuple[str, np.ndarray, np.ndarray]], polic
     ``mounts``: per piece, the shoulder mount poses (T, 7) (e.g.
     :func:`policies.rollout.mount_from_body` of the body retargeted to the A2B skeleton, as
     the pipeline does); default: read off each A2B skeleton.
+    ``bow_placement``: after each physical refiner, the hand joints put the bow on a string
+    (:func:`sim.bow_placement.place_bow`, as the pipeline does); the limit and bow columns
+    are measured after it.
     Returns ``{row: {column: value}}`` with :data:`COLUMNS` (raw A2B has no physical columns
     but its bone std); per-piece values are frame-weighted means, spikes and violations sums.
     """
     from policies.ik_baseline import IKRefiner
-    from sim.arm_env import ArmSim, ArmEnvConfig, mount_from_skeleton
     from policies.rollout import cached_arm_model
+    from sim.arm_env import ArmSim, ArmEnvConfig, mount_from_skeleton
+    from sim.bow_placement import place_bow
 
     if not pieces:
         raise ViolinistError("no pieces to compare")
@@ -129,14 +135,18 @@ def compare_refiners(pieces: Sequence[tuple[str, np.ndarray, np.ndarray]], polic
         for row, refiner in refiners.items():
             cfg = config or getattr(refiner, "config", None) or ArmEnvConfig()
             result = refine_right_arm(a2b, refiner, mount=mount, config=cfg)
-            ranges = ArmSim(cached_arm_model(bool(cfg.gravity_compensation))).range
+            arm_model = cached_arm_model(bool(cfg.gravity_compensation))
+            ranges = ArmSim(arm_model).range
+            arm_qpos = result.arm_qpos
+            if bow_placement:
+                arm_qpos = place_bow(arm_model, arm_qpos, mocap=mount[:, None, :]).qpos
             metrics = {"wrist err (cm)": result.mean_wrist_error_cm,
                        "elbow err (cm)": result.mean_elbow_error_cm,
                        **_motion_metrics(result.skeleton, gt),
-                       "limit viol.": float(limit_violations(result.arm_qpos, ranges)),
+                       "limit viol.": float(limit_violations(arm_qpos, ranges)),
                        "arm bone std (mm)": _arm_bone_std_mm(result.skeleton),
                        "bow on string": bow_on_string_ratio(
-                           result, mount, gravity_compensation=bool(cfg.gravity_compensation))}
+                           arm_qpos, mount, gravity_compensation=bool(cfg.gravity_compensation))}
             per_row[row].append((T, metrics))
     return {row: _aggregate(items) for row, items in per_row.items()}
 

@@ -49,9 +49,12 @@ def test_export_has_one_frame_per_hop_and_a_valid_body(toy_a2b, short_wav, tmp_p
     analysis = animate(short_wav, export=out, options=_options(toy_a2b))
     seq = SkeletonSequence.load(out)
     assert len(seq) == analysis.n_samples // HOP
-    report = kinematic_report(Violinist().model, analysis.qpos)
+    strings = np.array(["GDAE"[s] for s in analysis.bow_string])
+    report = kinematic_report(Violinist().model, analysis.qpos, string=strings,
+                              sounding=np.ones(len(strings), bool))
     assert report["limit_violations"] == 0
     assert report["max_bone_length_std"] < 1e-4
+    assert report["contact_ratio"] >= 0.95  # the bow placement keeps the hair on a string
 
 
 def test_video_is_written_without_leftovers(toy_a2b, short_wav, tmp_path):
@@ -139,4 +142,4 @@ def test_pipeline_reuses_loaded_models(toy_a2b, short_wav):
     first = pipeline.analyse_samples(audio)
     second = pipeline.analyse_samples(audio)
     assert np.array_equal(first.qpos, second.qpos)
-    assert set(first.timings) == {"features", "a2b", "retarget"}
+    assert set(first.timings) == {"features", "a2b", "retarget", "bow"}

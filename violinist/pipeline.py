@@ -7,6 +7,8 @@ Stages and their outputs (T frames at 30 fps):
   a2b       -> (T, 15, 3) skeleton, metres (the LSTM's motion, "A2B")
   retarget  -> (T, nq) body poses: torso, neck and both arms fitted to the A2B skeleton by IK
   refine    -> the right arm's 7 joints replaced by the DDPG policy's simulated arm ("A2B-DDPG")
+  bow       -> the forearm and wrist joints (which do not move the wrist point) put the bow on
+               the nearest string (sim.bow_placement)
   render    -> mp4 (H.264 + AAC) and a key-frame PNG; export -> .npz / .json / .bvh
 """
 
@@ -26,7 +28,7 @@ from models.skeleton import SkeletonSequence
 
 DEFAULT_A2B_CHECKPOINT = assets.CHECKPOINT_DIR / "a2b.pt"
 DEFAULT_DDPG_CHECKPOINT = assets.CHECKPOINT_DIR / "ddpg_bowing_arm.pt"
-STAGES = ("decode", "features", "a2b", "retarget", "refine", "render")
+STAGES = ("decode", "features", "a2b", "retarget", "refine", "bow", "render")
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,7 @@ class Analysis:
     qpos: np.ndarray
     skeleton: SkeletonSequence
     refined: bool
+    bow_string: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -95,6 +98,7 @@ class Pipeline:
         """Mono 44.1 kHz samples (n,) -> Analysis (features, A2B, body poses, refined poses)."""
         from models.features import compute_features
         from sim.body import ALL_JOINTS, RIGHT_ARM_JOINTS
+        from sim.bow_placement import place_bow
         from sim.ik import RETARGET_SITES, retarget_skeleton
 
         timings = {} if timings is None else timings
@@ -116,10 +120,15 @@ class Pipeline:
             with _timed(timings, "refine"):
                 qpos = self.refine(a2b_joints, a2b_qpos)
             refined = True
+        with _timed(timings, "bow"):
+            placed = place_bow(self.body.model, qpos)
+            qpos = placed.qpos
+            if self.options.compare:
+                a2b_qpos = place_bow(self.body.model, a2b_qpos).qpos
         skeleton = SkeletonSequence(self.body.skeleton_sequence(qpos))
         return Analysis(n_samples=int(audio.size), features=features, a2b_joints=a2b_joints,
                         a2b_qpos=a2b_qpos, qpos=qpos, skeleton=skeleton, refined=refined,
-                        timings=timings)
+                        bow_string=placed.string, timings=timings)
 
     def refine(self, a2b_joints: np.ndarray, a2b_qpos: np.ndarray) -> np.ndarray:
         """Body poses (T, nq) with the right arm driven by the policy toward the A2B targets."""

@@ -1,0 +1,119 @@
+"""Bow placement: the joints that do not move the wrist point put the bow on a string.
+
+The right forearm's pronation and the wrist's flexion and deviation leave the right wrist
+(and elbow) where they are, so neither A2B nor the tracking policy can say how they should
+stand. This step gives them the job a player's hand has: for every frame, damped least squares
+over those three joints moves the hair so that it crosses the chosen string at the sounding
+point (``bridge_distance`` from the bridge), inside the joints' ranges. The string is the one
+nearest to the hair, kept until another is nearer by ``STRING_SWITCH_M`` (no flicker).
+Works on any model holding the violinist's right arm, bow and violin (the full body or the
+arm environment's model).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco
+
+from sim.bow import (DEFAULT_BRIDGE_DISTANCE, HAIR_FROG_SITE, HAIR_TIP_SITE, STRINGS,
+                     bowing_frame, segment_distance, string_segments)
+
+HAND_JOINTS: tuple[str, ...] = ("r_forearm_pro", "r_wrist_flex", "r_wrist_dev")
+"""The right-arm joints that orient the bow without moving the wrist point."""
+STRING_SWITCH_M = 0.005
+"""Metres another string must be nearer (than the current one) before the bow crosses to it."""
+LIMIT_MARGIN_RAD = np.radians(0.5)
+"""Placement stays this far inside each joint's range."""
+MAX_ITERATIONS = 10
+TOLERANCE_M = 2e-4
+DAMPING = 1e-4
+HAIR_RANGE = (0.03, 0.97)
+"""Part of the hair (0 frog .. 1 tip) the contact may fall on."""
+
+
+@dataclass(frozen=True)
+class BowPlacement:
+    """Result: ``qpos`` (T, nq) with the hand joints placed, ``string`` (T,) index 0-3 of the
+    string bowed, ``gap`` (T,) metres left between the hair and that string's sounding point."""
+
+    qpos: np.ndarray
+    string: np.ndarray
+    gap: np.ndarray
+
+
+def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
+              bridge_distance: float = DEFAULT_BRIDGE_DISTANCE,
+              joints: Sequence[str] = HAND_JOINTS,
+              mocap: np.ndarray | None = None) -> BowPlacement:
+    """Place the bow on a string in every frame of ``qpos`` (T, nq); other joints unchanged.
+
+    ``mocap`` (T, nmocap, 7), position + quaternion per frame, for models whose arm hangs
+    from a mocap mount. Each frame starts from the previous frame's hand joints.
+    """
+    qpos = np.array(qpos, dtype=np.float64)
+    data = mujoco.MjData(model)
+    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
+    if min(jids) < 0:
+        raise ValueError(f"the model lacks one of the joints {tuple(joints)}")
+    qadr = np.array([model.jnt_qposadr[j] for j in jids])
+    dadr = np.array([model.jnt_dofadr[j] for j in jids])
+    lo = model.jnt_range[jids, 0] + LIMIT_MARGIN_RAD
+    hi = model.jnt_range[jids, 1] - LIMIT_MARGIN_RAD
+    frog = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAIR_FROG_SITE)
+    tip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAIR_TIP_SITE)
+    bow_body = int(model.site_bodyid[frog])
+    jacp = np.zeros((3, model.nv))
+    T = len(qpos)
+    strings = np.zeros(T, dtype=np.int64)
+    gaps = np.zeros(T)
+    current = -1
+    hand = None
+    for t in range(T):
+        data.qpos[:] = qpos[t]
+        if hand is not None:
+            data.qpos[qadr] = hand
+        if mocap is not None:
+            data.mocap_pos[:] = mocap[t, :, :3]
+            data.mocap_quat[:] = mocap[t, :, 3:]
+        mujoco.mj_kinematics(model, data)
+        current = _choose_string(model, data, frog, tip, current)
+        point = bowing_frame(model, data, (STRINGS[current],), bridge_distance)[0]
+        for _ in range(MAX_ITERATIONS):
+            h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
+            axis = h1 - h0
+            u = np.clip((point - h0) @ axis / (axis @ axis), *HAIR_RANGE)
+            near = h0 + u * axis
+            residual = point - near
+            if residual @ residual < TOLERANCE_M**2:
+                break
+            mujoco.mj_comPos(model, data)  # mj_jac reads the com-based frames
+            mujoco.mj_jac(model, data, jacp, None, near, bow_body)
+            jac = jacp[:, dadr]
+            step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(3), residual)
+            data.qpos[qadr] = np.clip(data.qpos[qadr] + step, lo, hi)
+            mujoco.mj_kinematics(model, data)
+        h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
+        axis = h1 - h0
+        u = np.clip((point - h0) @ axis / (axis @ axis), *HAIR_RANGE)
+        gaps[t] = float(np.linalg.norm(point - (h0 + u * axis)))
+        hand = data.qpos[qadr].copy()
+        qpos[t, qadr] = hand
+        strings[t] = current
+    return BowPlacement(qpos=qpos, string=strings, gap=gaps)
+
+
+def _choose_string(model: mujoco.MjModel, data: mujoco.MjData, frog: int, tip: int,
+                   current: int) -> int:
+    """Index of the string to bow: the nearest to the hair, with hysteresis."""
+    h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
+    dist = [segment_distance(h0, h1, bridge, nut)[0]
+            for nut, bridge in string_segments(model, data).values()]
+    best = int(np.argmin(dist))
+    if current < 0 or dist[best] < dist[current] - STRING_SWITCH_M:
+        return best
+    return current

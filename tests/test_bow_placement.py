@@ -1,0 +1,53 @@
+"""Bow placement: the hand joints put the hair on a string without moving the wrist."""
+
+import numpy as np
+import pytest
+
+from models.excerpts import builtin_excerpt
+from models.skeleton import RIGHT_ELBOW, RIGHT_WRIST
+from sim.body import Violinist
+from sim.bow import STRINGS, bow_contact
+from sim.bow_placement import HAND_JOINTS, place_bow
+from sim.performer import perform
+
+
+@pytest.fixture(scope="module")
+def scrambled():
+    """The performer's three-note motion with the hand joints reset to the home pose."""
+    body = Violinist()
+    qpos = perform(builtin_excerpt("three_notes")).qpos.copy()
+    adr = body.qpos_addresses(HAND_JOINTS)
+    qpos[:, adr] = body.home_qpos()[adr]
+    return body, qpos
+
+
+def test_hair_touches_the_chosen_string_in_every_frame(scrambled):
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos)
+    touching = []
+    for q, s in zip(placed.qpos, placed.string):
+        body.forward(q)
+        touching.append(STRINGS[s] in bow_contact(body.model, body.data).strings)
+    assert np.mean(touching) >= 0.95
+    assert np.median(placed.gap) < 1e-3
+
+
+def test_wrist_and_elbow_do_not_move_and_limits_hold(scrambled):
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos)
+    before = body.skeleton_sequence(qpos)
+    after = body.skeleton_sequence(placed.qpos)
+    for joint in (RIGHT_ELBOW, RIGHT_WRIST):
+        assert np.abs(after[:, joint] - before[:, joint]).max() < 1e-6
+    adr = body.qpos_addresses(HAND_JOINTS)
+    ranges = body.joint_ranges(HAND_JOINTS)
+    assert np.all(placed.qpos[:, adr] >= ranges[:, 0]) and np.all(placed.qpos[:, adr] <= ranges[:, 1])
+    others = np.setdiff1d(np.arange(body.model.nq), adr)
+    assert np.array_equal(placed.qpos[:, others], qpos[:, others])
+
+
+def test_the_string_does_not_flicker(scrambled):
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos)
+    changes = np.count_nonzero(np.diff(placed.string))
+    assert changes <= 6  # three notes on three strings, each crossing at most once or twice
