@@ -34,6 +34,9 @@ TOLERANCE_M = 2e-4
 DAMPING = 1e-4
 HAIR_RANGE = (0.03, 0.97)
 """Part of the hair (0 frog .. 1 tip) the contact may fall on."""
+ANGLE_WEIGHT_M = 0.02
+"""Metres of contact error worth a unit of cos(bow, string): keeps the bow across the string
+(the remaining freedom once the hair passes through the sounding point)."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,8 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     tip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAIR_TIP_SITE)
     bow_body = int(model.site_bodyid[frog])
     jacp = np.zeros((3, model.nv))
+    jac_frog = np.zeros((3, model.nv))
+    jac_tip = np.zeros((3, model.nv))
     T = len(qpos)
     strings = np.zeros(T, dtype=np.int64)
     gaps = np.zeros(T)
@@ -83,18 +88,25 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
         mujoco.mj_kinematics(model, data)
         current = _choose_string(model, data, frog, tip, current)
         point = bowing_frame(model, data, (STRINGS[current],), bridge_distance)[0]
+        nut, bridge = string_segments(model, data)[STRINGS[current]]
+        along = (nut - bridge) / np.linalg.norm(nut - bridge)
         for _ in range(MAX_ITERATIONS):
             h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
             axis = h1 - h0
+            length = float(np.linalg.norm(axis))
             u = np.clip((point - h0) @ axis / (axis @ axis), *HAIR_RANGE)
             near = h0 + u * axis
-            residual = point - near
-            if residual @ residual < TOLERANCE_M**2:
+            cosine = float(axis @ along) / length
+            residual = np.append(point - near, -ANGLE_WEIGHT_M * cosine)
+            if residual[:3] @ residual[:3] < TOLERANCE_M**2 and abs(cosine) < 0.05:
                 break
             mujoco.mj_comPos(model, data)  # mj_jac reads the com-based frames
             mujoco.mj_jac(model, data, jacp, None, near, bow_body)
-            jac = jacp[:, dadr]
-            step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(3), residual)
+            mujoco.mj_jac(model, data, jac_frog, None, h0, bow_body)
+            mujoco.mj_jac(model, data, jac_tip, None, h1, bow_body)
+            jac = np.vstack([jacp[:, dadr],
+                             ANGLE_WEIGHT_M * (along @ (jac_tip - jac_frog)[:, dadr]) / length])
+            step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(4), residual)
             data.qpos[qadr] = np.clip(data.qpos[qadr] + step, lo, hi)
             mujoco.mj_kinematics(model, data)
         h0, h1 = data.site_xpos[frog], data.site_xpos[tip]

@@ -51,3 +51,13 @@ def test_the_string_does_not_flicker(scrambled):
     placed = place_bow(body.model, qpos)
     changes = np.count_nonzero(np.diff(placed.string))
     assert changes <= 6  # three notes on three strings, each crossing at most once or twice
+
+
+def test_the_bow_lies_across_the_string(scrambled):
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos)
+    angles = []
+    for q in placed.qpos:
+        body.forward(q)
+        angles.append(bow_contact(body.model, body.data).angle)
+    assert np.percentile(angles, 5) > 80.0  # degrees between hair and string

@@ -184,6 +184,20 @@ def ground_truth_row(gt: np.ndarray, qpos: np.ndarray | None = None,
     return row
 
 
+def body_mount(a2b_joints: np.ndarray) -> np.ndarray:
+    """Shoulder-mount poses (T, 7) of the body fitted to an A2B skeleton, as the pipeline
+    hangs the refined arm: torso, neck and left arm by IK, then the thorax frame."""
+    from policies.rollout import mount_from_body
+    from sim.body import ALL_JOINTS, RIGHT_ARM_JOINTS, Violinist
+    from sim.ik import RETARGET_SITES, retarget_skeleton
+
+    body = Violinist()
+    joints = tuple(j for j in ALL_JOINTS if j not in RIGHT_ARM_JOINTS)
+    sites = tuple(s for s in RETARGET_SITES if s not in ("right_elbow", "right_wrist"))
+    qpos = retarget_skeleton(body, a2b_joints, joint_names=joints, sites=sites)
+    return mount_from_body(body, qpos)
+
+
 def refiner_rows(takes: Sequence[Take], predictions: Mapping[str, np.ndarray], policy: Any,
                  ground_truth: Mapping[str, dict[str, float]] | None = None
                  ) -> dict[str, dict[str, float]]:
@@ -193,7 +207,8 @@ def refiner_rows(takes: Sequence[Take], predictions: Mapping[str, np.ndarray], p
     from policies.compare import COLUMNS, SUMMED, compare_refiners
 
     pieces = [(t.name, t.joints, predictions[t.name]) for t in takes]
-    rows = compare_refiners(pieces, policy)
+    mounts = [body_mount(predictions[t.name]) for t in takes]
+    rows = compare_refiners(pieces, policy, mounts=mounts)
     gt_rows = [(len(t.joints), (ground_truth or {}).get(t.name) or ground_truth_row(t.joints))
                for t in takes]
     total = sum(T for T, _ in gt_rows)
@@ -281,10 +296,12 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
                n_keyframes: int = FIGURE_KEYFRAMES) -> Path:
     """Render each labelled skeleton (T, 15, 3), all of one length, on the shipped body at
     ``n_keyframes`` key frames: one row per skeleton, one column per key frame, the figure
-    colour preset (torso green, left arm blue, right arm red); a PNG."""
+    colour preset (torso green, left arm blue, right arm red), the bow placed on a string by
+    the hand joints as in the pipeline; a PNG."""
     import imageio.v3 as iio
 
     from sim.body import Violinist
+    from sim.bow_placement import place_bow
     from sim.ik import retarget_skeleton
     from sim.render import FrameRenderer, LabelStamp, RenderConfig
 
@@ -302,6 +319,7 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
         for label, joints in skeletons.items():
             qpos = retarget_skeleton(violinist, validate_joints(joints)[frames],
                                      steps_per_frame=RETARGET_STEPS)
+            qpos = place_bow(violinist.model, qpos).qpos  # the hand holds the bow on a string
             row = np.concatenate([renderer.render(q) for q in qpos], axis=1)
             LabelStamp(f"{label}", height).stamp(row)
             rows.append(row)
