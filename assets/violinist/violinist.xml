@@ -23,8 +23,9 @@
   </option>
 
   <visual>
-    <!-- A 1024 shadow map: the default 4096 costs 3-5x frame time on CPU renderers. -->
-    <quality shadowsize="1024"/>
+    <!-- Shadow map 1024 (the default 4096 costs 3-5x frame time on a CPU renderer); 16x8
+         facets per capsule look the same at 640x480 and render ~30 % faster than 28x16. -->
+    <quality shadowsize="1024" numslices="16" numstacks="8"/>
   </visual>
 
   <default>
