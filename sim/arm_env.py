@@ -19,7 +19,9 @@ frame, so the observation does not change when the whole body sways.
 
 from __future__ import annotations
 
-import warnings
+import warnings as _warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -80,6 +82,29 @@ class ArmEnvError(ViolinistError):
 # Model
 
 
+@contextmanager
+def _quiet_empty_prefix_warning() -> Iterator[None]:
+    """Silence MuJoCo's "empty prefix" attach warning (it would also write MUJOCO_LOG.TXT into
+    the working folder); every other warning goes to the handler that was set before."""
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(message: str) -> None:
+        if "empty prefix" in message:
+            return
+        if previous is not None:
+            previous(message)
+        else:
+            _warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        with _warnings.catch_warnings():
+            _warnings.filterwarnings("ignore", message=".*empty prefix.*")
+            yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 def build_arm_model(*, scale: BodyScale | None = None,
                     gravity_compensation: bool = True) -> mujoco.MjModel:
     """Compile the arm-only model: thorax, violin and right arm (with the bow) on a mocap mount.
@@ -112,8 +137,7 @@ def build_arm_model(*, scale: BodyScale | None = None,
         arm.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         mount = arm.worldbody.add_body(name=MOUNT_BODY, mocap=True)
         frame = mount.add_frame(pos=offset)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "empty prefix": names are kept on purpose
+        with _quiet_empty_prefix_warning():  # names are kept on purpose
             frame.attach_body(body.body(CUT_BODY), "", "")
             for name in DROPPED_BODIES:
                 arm.delete(arm.body(name))

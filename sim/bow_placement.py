@@ -5,7 +5,8 @@ The right forearm's pronation and the wrist's flexion and deviation leave the ri
 stand. This step gives them the job a player's hand has: for every frame, damped least squares
 over those three joints moves the hair so that it crosses the chosen string at the sounding
 point (``bridge_distance`` from the bridge), inside the joints' ranges. The string is the one
-nearest to the hair, kept until another is nearer by ``STRING_SWITCH_M`` (no flicker).
+whose sounding point is nearest to the hair, kept until another is nearer by
+``STRING_SWITCH_M`` (no flicker).
 Works on any model holding the violinist's right arm, bow and violin (the full body or the
 arm environment's model).
 """
@@ -21,7 +22,7 @@ import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
 
 from sim.bow import (DEFAULT_BRIDGE_DISTANCE, HAIR_FROG_SITE, HAIR_TIP_SITE, STRINGS,
-                     bowing_frame, segment_distance, string_segments)
+                     bowing_frame, string_segments)
 
 HAND_JOINTS: tuple[str, ...] = ("r_forearm_pro", "r_wrist_flex", "r_wrist_dev")
 """The right-arm joints that orient the bow without moving the wrist point."""
@@ -71,11 +72,12 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     tip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAIR_TIP_SITE)
     bow_body = int(model.site_bodyid[frog])
     jacp = np.zeros((3, model.nv))
-    jac_frog = np.zeros((3, model.nv))
-    jac_tip = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
     T = len(qpos)
     strings = np.zeros(T, dtype=np.int64)
     gaps = np.zeros(T)
+    violin = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "violin")
+    points_local, along_local = _string_frames(model, qpos[0], bridge_distance, violin, mocap)
     current = -1
     hand = None
     for t in range(T):
@@ -86,10 +88,11 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
             data.mocap_pos[:] = mocap[t, :, :3]
             data.mocap_quat[:] = mocap[t, :, 3:]
         mujoco.mj_kinematics(model, data)
-        current = _choose_string(model, data, frog, tip, current)
-        point = bowing_frame(model, data, (STRINGS[current],), bridge_distance)[0]
-        nut, bridge = string_segments(model, data)[STRINGS[current]]
-        along = (nut - bridge) / np.linalg.norm(nut - bridge)
+        rot = data.xmat[violin].reshape(3, 3)
+        points = data.xpos[violin] + points_local @ rot.T
+        current = _choose_string(points, data.site_xpos[frog], data.site_xpos[tip], current)
+        point = points[current]
+        along = rot @ along_local[current]
         for _ in range(MAX_ITERATIONS):
             h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
             axis = h1 - h0
@@ -101,11 +104,12 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
             if residual[:3] @ residual[:3] < TOLERANCE_M**2 and abs(cosine) < 0.05:
                 break
             mujoco.mj_comPos(model, data)  # mj_jac reads the com-based frames
-            mujoco.mj_jac(model, data, jacp, None, near, bow_body)
-            mujoco.mj_jac(model, data, jac_frog, None, h0, bow_body)
-            mujoco.mj_jac(model, data, jac_tip, None, h1, bow_body)
-            jac = np.vstack([jacp[:, dadr],
-                             ANGLE_WEIGHT_M * (along @ (jac_tip - jac_frog)[:, dadr]) / length])
+            mujoco.mj_jac(model, data, jacp, jacr, near, bow_body)
+            # Both hair ends ride on the bow: d(tip - frog) = omega x (tip - frog).
+            w = jacr[:, dadr]
+            d_axis = np.stack([w[1] * axis[2] - w[2] * axis[1], w[2] * axis[0] - w[0] * axis[2],
+                               w[0] * axis[1] - w[1] * axis[0]])
+            jac = np.vstack([jacp[:, dadr], ANGLE_WEIGHT_M * (along @ d_axis) / length])
             step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(4), residual)
             data.qpos[qadr] = np.clip(data.qpos[qadr] + step, lo, hi)
             mujoco.mj_kinematics(model, data)
@@ -119,12 +123,32 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     return BowPlacement(qpos=qpos, string=strings, gap=gaps)
 
 
-def _choose_string(model: mujoco.MjModel, data: mujoco.MjData, frog: int, tip: int,
-                   current: int) -> int:
-    """Index of the string to bow: the nearest to the hair, with hysteresis."""
-    h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
-    dist = [segment_distance(h0, h1, bridge, nut)[0]
-            for nut, bridge in string_segments(model, data).values()]
+def _string_frames(model: mujoco.MjModel, qpos0: np.ndarray, bridge_distance: float,
+                   violin: int, mocap: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each string's sounding point (4, 3) and nut-ward direction (4, 3) in the violin's
+    frame: fixed to the violin, so computed once and moved with it every frame."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos0
+    if mocap is not None:
+        data.mocap_pos[:] = mocap[0, :, :3]
+        data.mocap_quat[:] = mocap[0, :, 3:]
+    mujoco.mj_kinematics(model, data)
+    rot, origin = data.xmat[violin].reshape(3, 3), data.xpos[violin]
+    segments = string_segments(model, data)
+    points, along = [], []
+    for name in STRINGS:
+        nut, bridge = segments[name]
+        points.append(bowing_frame(model, data, (name,), bridge_distance)[0])
+        along.append((nut - bridge) / np.linalg.norm(nut - bridge))
+    return (np.array(points) - origin) @ rot, np.array(along) @ rot
+
+
+def _choose_string(points: np.ndarray, h0: np.ndarray, h1: np.ndarray, current: int) -> int:
+    """Index of the string to bow: the one whose sounding point (of ``points`` (4, 3)) is
+    nearest to the hair segment h0-h1, with hysteresis."""
+    axis = h1 - h0
+    u = np.clip((points - h0) @ axis / (axis @ axis), 0.0, 1.0)
+    dist = np.linalg.norm(points - (h0 + u[:, None] * axis), axis=1)
     best = int(np.argmin(dist))
     if current < 0 or dist[best] < dist[current] - STRING_SWITCH_M:
         return best

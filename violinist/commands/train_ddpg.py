@@ -40,18 +40,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frames per training episode (default: ArmEnvConfig's)")
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="stop at the first evaluation after this much training time")
+    parser.add_argument("--eval-piece", action="append", default=[], metavar="P",
+                        help="hold out this piece for evaluation (repeatable; default one "
+                             "piece in five, chosen by --seed); use A2B's held-out piece so "
+                             "the refiner comparison runs on motion neither model saw")
     parser.add_argument("--eval-every", type=int, default=DEFAULT_EVAL_EVERY)
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
                         help=f"policy file (default {DEFAULT_OUT}); .json and .png beside it")
     parser.add_argument("--no-progress", action="store_true")
 
 
-def _dataset_motion(folders: list[Path], seed: int):
+def _split(items, seed: int, eval_pieces: list[str]):
+    """Split by piece: the named pieces held out, else one in five chosen by ``seed``."""
+    from models.datasets import split_by_fraction, split_by_piece
+    from models.errors import DatasetError
+
+    if not eval_pieces:
+        return split_by_fraction(items, val_fraction=0.2, test_fraction=0.0, seed=seed)
+    missing = set(eval_pieces) - {item.piece for item in items}
+    if missing:
+        raise DatasetError(f"--eval-piece names no piece of the data: {', '.join(sorted(missing))}")
+    return split_by_piece(items, val_pieces=eval_pieces)
+
+
+def _dataset_motion(folders: list[Path], seed: int, eval_pieces: list[str]):
     """(train skeletons, held-out skeletons, description) from dataset folders, split by piece."""
-    from models.datasets import load_dataset, split_by_fraction
+    from models.datasets import load_dataset
 
     entries = [e for folder in folders for e in load_dataset(folder)]
-    split = split_by_fraction(entries, val_fraction=0.2, test_fraction=0.0, seed=seed)
+    split = _split(entries, seed, eval_pieces)
     train = [e.load_motion().joints for e in split.train]
     held = [e.load_motion().joints for e in split.val]
     pieces = split.pieces()
@@ -67,12 +84,12 @@ class _Played:
         self.piece, self.joints = piece, joints
 
 
-def _performer_motion(root: Path, styles: int, seed: int):
+def _performer_motion(root: Path, styles: int, seed: int, eval_pieces: list[str]):
     """(train, held-out, description): the performer playing every aligned recording under
     ``root`` in ``styles`` random playing styles on the shipped body, split by piece."""
     from dataclasses import replace
 
-    from models.datasets import load_bach_violin, split_by_fraction
+    from models.datasets import load_bach_violin
     from sim.performer import perform, random_style
 
     played = []
@@ -81,7 +98,7 @@ def _performer_motion(root: Path, styles: int, seed: int):
             style = replace(random_style(seed + 100 * i + k), body=None)
             perf = perform(rec.notes, style, seed=seed + k)
             played.append(_Played(rec.piece, perf.skeleton.joints))
-    split = split_by_fraction(played, val_fraction=0.2, test_fraction=0.0, seed=seed)
+    split = _split(played, seed, eval_pieces)
     pieces = split.pieces()
     return ([p.joints for p in split.train], [p.joints for p in split.val],
             {"performer": {"bach_violin": str(root), "styles_per_recording": styles,
@@ -111,9 +128,10 @@ def run(args: argparse.Namespace) -> int:
         raise DatasetError("--steps must be positive")
     train, held, data = [], [], {}
     if args.data:
-        train, held, data = _dataset_motion(args.data, args.seed)
+        train, held, data = _dataset_motion(args.data, args.seed, args.eval_piece)
     if args.bach is not None:
-        more_train, more_held, more = _performer_motion(args.bach, args.styles, args.seed)
+        more_train, more_held, more = _performer_motion(args.bach, args.styles, args.seed,
+                                                        args.eval_piece)
         train, held = train + more_train, held + more_held
         data.update(more)
     if args.synthetic > 0:
