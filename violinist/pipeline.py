@@ -86,7 +86,10 @@ class Pipeline:
         from models.a2b import load_checkpoint
         from sim.body import Violinist
 
+        start = time.perf_counter()
         self.options = options
+        import librosa.feature  # noqa: F401  (its lazy imports cost ~1 s: pay them at load)
+
         self.a2b, self.a2b_manifest = load_checkpoint(
             options.a2b_checkpoint or DEFAULT_A2B_CHECKPOINT)
         self.body = Violinist()
@@ -95,6 +98,8 @@ class Pipeline:
             from policies.rollout import load_refiner
 
             self.policy = load_refiner(options.ddpg_checkpoint or DEFAULT_DDPG_CHECKPOINT)
+        self.load_seconds = time.perf_counter() - start
+        """Seconds spent loading checkpoints, the body and the feature code's imports."""
 
     def analyse_samples(self, audio: np.ndarray, timings: dict[str, float] | None = None
                         ) -> Analysis:
@@ -173,6 +178,7 @@ def animate(audio_path: str | Path, *, output: str | Path | None = None,
         _check_output_path(Path(export), None)
     pipeline = Pipeline(options)
     analysis = pipeline.analyse(audio_path)
+    analysis.timings["load"] = pipeline.load_seconds
     if export is not None:
         export_skeleton(analysis.skeleton, export)
     if output is not None:

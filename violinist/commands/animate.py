@@ -50,6 +50,21 @@ def parse_size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def peak_memory_mib() -> float:
+    """This process's peak resident memory in MiB since it started (VmHWM on Linux: unlike
+    ru_maxrss it does not count the memory of the process it was forked from)."""
+    import resource
+
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def run(args: argparse.Namespace) -> int:
     from violinist.pipeline import AnimateOptions, animate
 
@@ -72,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
         _atomic_text(args.timings, json.dumps({"frames": analysis.frames,
                                                "audio_s": analysis.n_samples / 44_100,
+                                               "peak_rss_mib": peak_memory_mib(),
                                                **analysis.timings}))
     seconds = analysis.n_samples / 44_100
     print(f"{analysis.frames} frames ({seconds:.1f} s of audio), "

@@ -17,6 +17,7 @@ from pathlib import Path
 HELP = "speed and memory benchmark table (3 minutes of audio; stage vs bare floor)"
 BENCH_SECONDS = 180.0
 LONG_SECONDS = 1800.0
+ANALYSIS_STAGES = ("decode", "features", "a2b", "retarget", "refine", "bow")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="length of the benchmark recording (default 180)")
     parser.add_argument("--quick", action="store_true",
                         help="skip the full animate and 30-minute runs")
+    parser.add_argument("--long-seconds", type=float, default=LONG_SECONDS,
+                        help="length of the long (export-only) memory run (default 1800)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
     parser.add_argument("--work-dir", type=Path, default=Path("out/bench"))
 
@@ -42,21 +45,22 @@ def _bench_audio(path: Path, seconds: float) -> Path:
         notes += [Note(n.onset + k * period, n.offset + k * period, n.pitch, n.velocity)
                   for n in base if n.offset + k * period <= seconds - 0.2]
         k += 1
+    import numpy as np
+
     audio = synthesize(notes, seed=0)[: int(seconds * 44_100)]
+    audio = np.pad(audio, (0, int(seconds * 44_100) - audio.size))  # exactly ``seconds``
     return write_wav(path, audio)
 
 
-def _child(argv: list[str]) -> tuple[float, float, int]:
-    """Run a command; return (wall s, peak RSS MiB, exit code)."""
-    import os
+def _child(argv: list[str]) -> tuple[float, int]:
+    """Run a command; return (wall s, exit code). Its peak memory it reports itself (the
+    child's ru_maxrss would count this process's memory, which it was forked from)."""
     import subprocess
     import time
 
     start = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return time.perf_counter() - start, usage.ru_maxrss / 1024.0, proc.returncode
+    code = subprocess.run(argv, stdout=subprocess.DEVNULL).returncode
+    return time.perf_counter() - start, code
 
 
 def run(args: argparse.Namespace) -> int:
@@ -111,26 +115,30 @@ def run(args: argparse.Namespace) -> int:
         timings = work / "timings.json"
         cmd = [sys.executable, "-m", "violinist", "animate", str(wav), "-o",
                str(work / "bench.mp4"), "--no-progress", "--timings", str(timings)]
-        wall, rss, code = _child(cmd)
+        wall, code = _child(cmd)
         if code != 0:
             print(f"violinist bench: animate exited {code}", file=sys.stderr)
             return code
         t = json.loads(timings.read_text())
-        analysis = sum(t.get(k, 0.0) for k in ("decode", "features", "a2b", "retarget",
-                                                "refine"))
-        for stage in ("decode", "features", "a2b", "retarget", "refine", "render"):
+        analysis = sum(t.get(k, 0.0) for k in ANALYSIS_STAGES)
+        for stage in ("load",) + ANALYSIS_STAGES + ("render",):
             row(f"animate: {stage}", t.get(stage, float("nan")), "s")
-        row("animate: analysis (decode..refine)", analysis, "s", "audio length", seconds,
+        row("animate: analysis (decode..bow)", analysis, "s", "audio length", seconds,
             "<= 0.01x (>= 100x real time)")
         row("animate: whole command", wall, "s", "audio length", seconds, "<= 1x real time")
-        row("animate: peak memory", rss, "MiB", target="<= 2048 MiB")
-        long_wav = _bench_audio(work / "long.wav", LONG_SECONDS)
+        row("animate: peak memory", t["peak_rss_mib"], "MiB", target="<= 2048 MiB")
+        long_seconds = args.long_seconds
+        long_wav = _bench_audio(work / "long.wav", long_seconds)
         cmd = [sys.executable, "-m", "violinist", "animate", str(long_wav), "--export",
                str(work / "long.npz"), "--no-progress", "--timings", str(work / "long.json")]
-        wall, rss, code = _child(cmd)
-        row(f"animate --export, {LONG_SECONDS / 60:.0f} min: wall", wall, "s", "audio length",
-            LONG_SECONDS)
-        row(f"animate --export, {LONG_SECONDS / 60:.0f} min: peak memory", rss, "MiB",
+        wall, code = _child(cmd)
+        if code != 0:
+            print(f"violinist bench: animate --export exited {code}", file=sys.stderr)
+            return code
+        rss = json.loads((work / "long.json").read_text())["peak_rss_mib"]
+        row(f"animate --export, {long_seconds / 60:.0f} min: wall", wall, "s", "audio length",
+            long_seconds)
+        row(f"animate --export, {long_seconds / 60:.0f} min: peak memory", rss, "MiB",
             target="<= 2048 MiB")
 
     print(format_rows(rows, seconds))
