@@ -39,5 +39,12 @@ a2b-checkpoint: $(STAMP)
 	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
 	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
 
+# Reproduce the shipped DDPG bowing-arm policy (performer motion of the aligned recordings,
+# A2B's held-out piece held out here too; about 10 minutes on a 2-core CPU).
+ddpg-checkpoint: $(STAMP)
+	$(BIN)/violinist train ddpg --bach $(SHARED_DATA) --styles 2 --synthetic 12 --steps 30000 \
+	  --max-minutes 8 --seed 0 --action-mode residual --eval-piece bwv1002_mov7 \
+	  -o assets/checkpoints/ddpg_bowing_arm.pt --no-progress
+
 clean:
 	rm -rf $(VENV) out .cache
