@@ -143,3 +143,44 @@ def test_pipeline_reuses_loaded_models(toy_a2b, short_wav):
     second = pipeline.analyse_samples(audio)
     assert np.array_equal(first.qpos, second.qpos)
     assert set(first.timings) == {"features", "a2b", "retarget", "bow"}
+
+
+@pytest.mark.parametrize("rate, channels", [(8_000, 1), (96_000, 2)])
+def test_other_rates_and_channels_give_one_frame_per_thirtieth(rate, channels, toy_a2b, tmp_path):
+    import soundfile as sf
+
+    seconds = 2.0
+    t = np.arange(int(seconds * rate)) / rate
+    tone = (0.3 * np.sin(2 * np.pi * 440.0 * t)).astype(np.float32)
+    path = tmp_path / f"tone_{rate}.wav"
+    sf.write(path, np.stack([tone] * channels, axis=1) if channels > 1 else tone, rate)
+    out = tmp_path / "take.npz"
+    animate(path, export=out, options=_options(toy_a2b))
+    assert abs(len(SkeletonSequence.load(out)) - seconds * 30) <= 1
+
+
+@pytest.mark.slow
+def test_thirty_minutes_export_keeps_memory_flat(toy_a2b, tmp_path):
+    """A 30-minute recording through the analysis and export in a child process: its peak
+    resident memory stays under 2 GB."""
+    import json
+    import subprocess
+    import sys
+
+    import soundfile as sf
+
+    rate, seconds = 44_100, 1800
+    rng = np.random.default_rng(0)
+    path = tmp_path / "long.flac"
+    with sf.SoundFile(path, "w", rate, 1, format="FLAC") as fh:
+        for _ in range(seconds // 60):
+            fh.write((0.1 * rng.standard_normal(rate * 60)).astype(np.float32))
+    timings = tmp_path / "timings.json"
+    proc = subprocess.run([sys.executable, "-m", "violinist", "animate", str(path), "--export",
+                           str(tmp_path / "long.npz"), "--no-refine", "--checkpoint",
+                           str(toy_a2b), "--no-progress", "--timings", str(timings)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(timings.read_text())
+    assert abs(report["frames"] - seconds * 30) <= 1
+    assert report["peak_rss_mib"] < 2048

@@ -88,7 +88,10 @@ class Pipeline:
 
         start = time.perf_counter()
         self.options = options
-        import librosa.feature  # noqa: F401  (its lazy imports cost ~1 s: pay them at load)
+        from models.features import HOP, compute_features
+
+        # librosa's lazy imports and compiled kernels cost ~1 s on first use: pay it at load.
+        compute_features(np.sin(np.arange(16 * HOP, dtype=np.float32) * 0.05))
 
         self.a2b, self.a2b_manifest = load_checkpoint(
             options.a2b_checkpoint or DEFAULT_A2B_CHECKPOINT)
