@@ -21,7 +21,6 @@ import datetime as _dt
 import json
 import os
 import pickle
-import tempfile
 import time
 import zipfile
 from dataclasses import asdict, dataclass, fields
@@ -31,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from models.io import atomic_path
 from models.errors import AudioError, CheckpointError
 from models.features import FEATURE_DIM, FeatureStats
 from models.skeleton import NUM_JOINTS, PCA, Normalizer
@@ -327,14 +327,8 @@ def save_checkpoint(model: A2BModel, path: str | os.PathLike, manifest: dict) ->
         "manifest": full,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".pt.part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        torch.save(payload, fh)
     return path
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable, Iterator, Mapping
@@ -23,6 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from models.io import atomic_path
 from models.errors import CheckpointError, ViolinistError
 from policies.ddpg import DDPGAgent, DDPGConfig, ReplayBuffer, seed_everything
 
@@ -193,14 +193,8 @@ def save_learning_curve(history: list[EvalRecord], png_path: str | os.PathLike) 
 def _atomic_write(path: Path, write: Callable[[Any], None]) -> Path:
     """Write through ``write(file)`` to a temporary name beside ``path``, then rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
     return path
 
 
