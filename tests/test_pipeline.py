@@ -65,10 +65,14 @@ def test_video_is_written_without_leftovers(toy_a2b, short_wav, tmp_path):
 
 
 def test_same_seed_same_export_bytes(toy_a2b, short_wav, tmp_path):
-    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    for path in (a, b):
+    import time
+
+    paths = [tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "a.bvh", tmp_path / "b.bvh"]
+    for path in paths:
         animate(short_wav, export=path, options=_options(toy_a2b))
-    assert np.array_equal(SkeletonSequence.load(a).joints, SkeletonSequence.load(b).joints)
+        time.sleep(1.1)  # a timestamp in the file would differ now
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    assert paths[2].read_bytes() == paths[3].read_bytes()
 
 
 def test_interrupt_while_rendering_leaves_no_video(toy_a2b, short_wav, tmp_path, monkeypatch):
@@ -184,3 +188,19 @@ def test_thirty_minutes_export_keeps_memory_flat(toy_a2b, tmp_path):
     report = json.loads(timings.read_text())
     assert abs(report["frames"] - seconds * 30) <= 1
     assert report["peak_rss_mib"] < 2048
+
+
+def test_refined_and_compared_video_with_the_shipped_policy(toy_a2b, short_wav, tmp_path):
+    from sim.body import RIGHT_ARM_JOINTS
+
+    video = tmp_path / "cmp.mp4"
+    options = AnimateOptions(refine=True, compare=True, a2b_checkpoint=toy_a2b, progress=False,
+                             width=320, height=120)
+    analysis = animate(short_wav, output=video, options=options)
+    assert analysis.refined and "refine" in analysis.timings
+    assert video.stat().st_size > 1000
+    body = Violinist()
+    arm = body.qpos_addresses(RIGHT_ARM_JOINTS)
+    assert not np.allclose(analysis.qpos[:, arm], analysis.a2b_qpos[:, arm])
+    report = kinematic_report(body.model, analysis.qpos)
+    assert report["limit_violations"] == 0 and report["max_bone_length_std"] < 1e-4

@@ -143,18 +143,30 @@ def test_interrupted_write_leaves_no_part_file_and_keeps_the_old_file(tmp_path, 
     SkeletonSequence(t_pose(3)).save(path)
     before = path.read_bytes()
 
-    def broken_savez(*args, **kwargs):
+    def broken_write(*args, **kwargs):
         raise KeyboardInterrupt("interrupted mid-write")
 
-    monkeypatch.setattr(np, "savez", broken_savez)
+    monkeypatch.setattr(np.lib.format, "write_array", broken_write)
     with pytest.raises(KeyboardInterrupt):
         SkeletonSequence(t_pose(5)).save(path)
     assert [p.name for p in tmp_path.iterdir()] == ["take.npz"]
     assert path.read_bytes() == before
 
 
+def test_npz_bytes_do_not_depend_on_the_time(tmp_path, monkeypatch):
+    import time
+
+    seq = SkeletonSequence(t_pose(4))
+    seq.save(tmp_path / "a.npz")
+    real = time.localtime
+    monkeypatch.setattr(time, "localtime", lambda *a: real(time.time() + 86_400 * 400))
+    seq.save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+
+
 def test_atomic_write_npz_failure_leaves_nothing(tmp_path, monkeypatch):
-    monkeypatch.setattr(np, "savez", lambda *a, **k: (_ for _ in ()).throw(OSError("disk full")))
+    monkeypatch.setattr(np.lib.format, "write_array",
+                        lambda *a, **k: (_ for _ in ()).throw(OSError("disk full")))
     with pytest.raises(OSError, match="disk full"):
         atomic_write_npz(tmp_path / "x.npz", {"a": np.zeros(3)})
     assert list(tmp_path.iterdir()) == []
