@@ -11,6 +11,8 @@ Every function works on its own MjData: the caller's ``qpos`` and MjData are nev
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -103,28 +105,29 @@ class _Problem:
         q = data.qpos
         _kinematics(model, data)
         err = self.error(data, targets)
-        err_norm = float(np.linalg.norm(err))
+        err_norm = math.sqrt(float(err @ err))
         steps = 0
         n = len(self.qadr)
+        lower, upper, weight = self.lower, self.upper, self.row_weight
         while err_norm >= tol and steps < max_iter:
             steps += 1
-            J = self.jacobian(data) * self.row_weight[:, None]
-            e = err * self.row_weight
-            q_old = q[self.qadr].copy()
+            J = self.jacobian(data) * weight[:, None]
+            e = err * weight
+            q_old = q[self.qadr]
             delta = np.zeros(n)          # the step, frozen joints included
             free = np.ones(n, dtype=bool)
             for _ in range(n):
-                Jf = J[:, free]
+                Jf = J[:, free] if not free.all() else J
                 hess = Jf.T @ Jf
-                hess[np.diag_indices_from(hess)] += damping
-                residual = e - J[:, ~free] @ delta[~free]
+                hess.flat[::hess.shape[0] + 1] += damping
+                residual = e - J[:, ~free] @ delta[~free] if not free.all() else e
                 dq = np.linalg.solve(hess, Jf.T @ residual)
-                norm = float(np.linalg.norm(dq))
+                norm = math.sqrt(float(dq @ dq))
                 if norm > MAX_UPDATE_NORM:
                     dq *= MAX_UPDATE_NORM / norm
                 delta[free] = dq
                 proposed = q_old + delta
-                clamped = np.clip(proposed, self.lower, self.upper)
+                clamped = np.minimum(np.maximum(proposed, lower), upper)
                 blocked = free & (clamped != proposed)
                 if not blocked.any():
                     break
@@ -133,11 +136,12 @@ class _Problem:
                 free &= ~blocked
                 if not free.any():
                     break
-            q[self.qadr] = np.clip(q_old + delta, self.lower, self.upper)
+            q_new = np.minimum(np.maximum(q_old + delta, lower), upper)
+            q[self.qadr] = q_new
             _kinematics(model, data)
             err = self.error(data, targets)
-            err_norm = float(np.linalg.norm(err))
-            if float(np.abs(q[self.qadr] - q_old).max()) < 1e-12:
+            err_norm = math.sqrt(float(err @ err))
+            if float(np.abs(q_new - q_old).max()) < 1e-12:
                 break  # every joint that could help is at a limit: no further progress
         return err_norm, steps
 
