@@ -32,7 +32,8 @@ class ExportError(ViolinistError):
     """An export path with an unknown extension or an unwritable destination."""
 
 
-def _atomic_text(path: Path, text: str) -> None:
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to a temporary name beside ``path``, then rename it."""
     path = Path(path)
     if not path.parent.is_dir():
         raise ExportError(f"output folder does not exist: {path.parent}")
@@ -56,9 +57,9 @@ def export_skeleton(sequence: SkeletonSequence, path: str | os.PathLike) -> Path
     if suffix == ".npz":
         sequence.save(path)
     elif suffix == ".json":
-        _atomic_text(path, to_json(sequence))
+        write_text_atomic(path, to_json(sequence))
     else:
-        _atomic_text(path, to_bvh(sequence))
+        write_text_atomic(path, to_bvh(sequence))
     return path
 
 

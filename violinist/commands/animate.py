@@ -83,9 +83,9 @@ def run(args: argparse.Namespace) -> int:
     if args.timings is not None:
         import json
 
-        from violinist.export import _atomic_text
+        from violinist.export import write_text_atomic
 
-        _atomic_text(args.timings, json.dumps({"frames": analysis.frames,
+        write_text_atomic(args.timings, json.dumps({"frames": analysis.frames,
                                                "audio_s": analysis.n_samples / 44_100,
                                                "peak_rss_mib": peak_memory_mib(),
                                                **analysis.timings}))

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.body import load_model
     from sim.performer import performer_bench
     from sim.render import render_bench
-    from violinist.export import _atomic_text
+    from violinist.export import write_text_atomic
 
     seconds = args.seconds
     frames = int(seconds * 30)
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(format_rows(rows, seconds))
     if args.json is not None:
-        _atomic_text(args.json, json.dumps(rows, indent=2, default=float))
+        write_text_atomic(args.json, json.dumps(rows, indent=2, default=float))
     del np
     return 0
 

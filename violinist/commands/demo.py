@@ -29,11 +29,14 @@ def run(args: argparse.Namespace) -> int:
 
     from models.excerpts import builtin_excerpt
     from models.metrics import evaluate_sequences
+    import numpy as np
+
+    from sim.body import Violinist
     from sim.checks import kinematic_report
-    from sim.performer import perform, PerformerStyle
+    from sim.performer import PerformerStyle, perform
     from sim.synth import synthesize, write_wav
     from violinist.commands.animate import parse_size
-    from violinist.export import _atomic_text
+    from violinist.export import write_text_atomic
     from violinist.pipeline import AnimateOptions, animate
 
     start = time.perf_counter()
@@ -55,12 +58,14 @@ def run(args: argparse.Namespace) -> int:
         "a2b_vs_performer": evaluate_sequences(analysis.a2b_joints, truth),
         "refined_vs_performer": evaluate_sequences(analysis.skeleton.joints, truth),
         "kinematics": _jsonable(kinematic_report(
-            __import__("sim.body", fromlist=["Violinist"]).Violinist().model, analysis.qpos)),
+            Violinist().model, analysis.qpos,
+            string=np.array(["GDAE"[s] for s in analysis.bow_string]),
+            sounding=np.ones(analysis.frames, dtype=bool))),
         "timings_s": analysis.timings,
         "wall_s": time.perf_counter() - start,
     }
     metrics_path = out / "demo_metrics.json"
-    _atomic_text(metrics_path, json.dumps(metrics, indent=2))
+    write_text_atomic(metrics_path, json.dumps(metrics, indent=2))
     print(f"demo: {len(notes)} notes of {args.excerpt}, {analysis.frames} frames, "
           f"{metrics['wall_s']:.1f} s")
     print(f"video:      {video}")
