@@ -33,6 +33,7 @@ import torch
 from models.a2b import A2BConfig, A2BModel, A2BNet, check_features, pad_end, run_chunked
 from models.errors import DatasetError, ViolinistError
 from models.features import FEATURE_DIM, FeatureStats
+from models.io import atomic_path
 from models.skeleton import FPS, NUM_JOINTS, PCA, ROOT, Normalizer, validate_joints
 
 VAL_FRACTION = 0.2
@@ -216,9 +217,8 @@ def sequences_from_folder(folder: str | os.PathLike, *, cache_dir: str | os.Path
             feats = features_from_file(audio_path)
             if cache_file is not None:
                 cache_file.parent.mkdir(parents=True, exist_ok=True)
-                tmp = cache_file.with_suffix(".part.npy")
-                np.save(tmp, feats)
-                os.replace(tmp, cache_file)
+                with atomic_path(cache_file) as tmp:
+                    np.save(tmp, feats)
         motion = entry.load_motion()
         if abs(motion.fps - FPS) > 1e-6:
             raise DatasetError(f"{entry.name}: motion is at {motion.fps} fps, A2B needs {FPS:g}")

@@ -21,7 +21,6 @@ The result is peak-normalised to :data:`PEAK_LEVEL`. Same notes and seed -> the 
 
 from __future__ import annotations
 
-import contextlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 from scipy import signal
 
 from models.errors import AudioError, ScoreError
+from models.io import atomic_path
 from models.features import SAMPLE_RATE
 from models.notes import Note, validate_notes
 
@@ -278,14 +278,11 @@ def write_wav(path: str | os.PathLike, audio: np.ndarray,
         raise AudioError("audio contains NaN or inf samples")
     if int(sample_rate) != sample_rate or sample_rate <= 0:
         raise AudioError(f"sample rate must be a positive integer, got {sample_rate}")
-    partial = path.with_name(f".{path.name}.partial")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        sf.write(partial, np.clip(audio, -1.0, 1.0), int(sample_rate), subtype="PCM_16",
-                 format="WAV")
-        os.replace(partial, path)
+        with atomic_path(path) as partial:
+            sf.write(partial, np.clip(audio, -1.0, 1.0), int(sample_rate), subtype="PCM_16",
+                     format="WAV")
     except (OSError, RuntimeError) as exc:  # soundfile's errors are RuntimeErrors
-        with contextlib.suppress(OSError):
-            partial.unlink(missing_ok=True)
         raise AudioError(f"cannot write {path}: {exc}") from None
     return path

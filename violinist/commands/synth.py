@@ -213,24 +213,22 @@ def _output_folder(path: Path) -> Path:
 
 def _write_flac(path: Path, audio, sample_rate: int) -> None:
     """Mono 16-bit FLAC, written to a temporary name and renamed when complete."""
-    import os
-
     import numpy as np
     import soundfile as sf
 
-    partial = path.with_name(f".{path.name}.partial")
+    from models.io import atomic_path
+
     try:
-        sf.write(partial, np.clip(audio, -1.0, 1.0), sample_rate, subtype="PCM_16",
-                 format="FLAC")
-        os.replace(partial, path)
+        with atomic_path(path) as partial:
+            sf.write(partial, np.clip(audio, -1.0, 1.0), sample_rate, subtype="PCM_16",
+                     format="FLAC")
     except (OSError, RuntimeError) as exc:  # soundfile reports its errors as RuntimeError
-        partial.unlink(missing_ok=True)
         raise _error(f"cannot write {path}: {exc}") from None
 
 
 def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None:
     """``ATTRIBUTION.txt``: who played each recording and under which licence."""
-    import os
+    from models.io import atomic_path
 
     lines = [
         "Audio derived from the Bach Violin Dataset (Dong, Zhou, Berg-Kirkpatrick, McAuley,",
@@ -249,12 +247,10 @@ def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None
         lines.append(f"{rec.name}.flac: J. S. Bach, {rec.work}{movement}; performed by "
                      f"{rec.violinist}; CC BY 3.0")
     path = out / ATTRIBUTION_FILE
-    partial = path.with_name(f".{path.name}.partial")
     try:
-        partial.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        os.replace(partial, path)
+        with atomic_path(path) as partial:
+            partial.write_text("\n".join(lines) + "\n", encoding="utf-8")
     except OSError as exc:
-        partial.unlink(missing_ok=True)
         raise _error(f"cannot write {path}: {exc.strerror or exc}") from None
 
 

@@ -221,8 +221,8 @@ def _argv(args: argparse.Namespace) -> list[str]:
 def _write_json(path: Path, document: dict) -> None:
     """Write ``document`` as indented JSON to a temporary name, then rename it to ``path``."""
     import json
-    import os
 
-    tmp = path.with_name(f".{path.name}.part")
-    tmp.write_text(json.dumps(document, indent=2) + "\n")
-    os.replace(tmp, path)
+    from models.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(document, indent=2) + "\n")
