@@ -23,7 +23,7 @@ import mujoco
 
 from models.errors import ViolinistError
 from models.skeleton import JOINT_INDEX, JOINT_NAMES, ROOT, validate_joints
-from sim.body import ALL_JOINTS, Violinist
+from sim.body import ALL_JOINTS, RIGHT_ARM_JOINTS, Violinist
 
 MAX_UPDATE_NORM = 0.5
 """Largest joint step per iteration (rad): keeps the linearisation honest on big moves."""
@@ -37,6 +37,8 @@ RETARGET_SITES: tuple[str, ...] = tuple(
     if name not in ("hip", "right_hip", "right_knee", "left_hip", "left_knee")
 )
 """Skeleton joints that the body's joints can move (the pelvis and legs are fixed)."""
+RIGHT_ARM_SITES: tuple[str, ...] = ("right_elbow", "right_wrist")
+"""Skeleton sites that only the right arm's joints move."""
 
 
 class IKError(ViolinistError):
@@ -200,13 +202,17 @@ def retarget_skeleton(violinist: Violinist, joints: np.ndarray, *,
                       qpos0: np.ndarray | None = None,
                       joint_names: Sequence[str] = ALL_JOINTS,
                       sites: Sequence[str] = RETARGET_SITES,
-                      steps_per_frame: int = 20) -> np.ndarray:
+                      steps_per_frame: int = 20, right_arm: bool = True) -> np.ndarray:
     """Fit the whole body (torso, neck, both arms) to a skeleton (T, 15, 3) metres.
 
     The skeleton is translated frame by frame so that its hip lies on the body's hip, then
     the body's skeleton ``sites`` track it (:func:`track_sites`, from ``qpos0``, by default the
-    home pose) by moving ``joint_names``. Returns poses (T, nq).
+    home pose) by moving ``joint_names``. ``right_arm=False`` leaves the right arm's joints
+    and sites out (for a right arm that a policy will drive). Returns poses (T, nq).
     """
+    if not right_arm:
+        joint_names = tuple(j for j in joint_names if j not in RIGHT_ARM_JOINTS)
+        sites = tuple(s for s in sites if s not in RIGHT_ARM_SITES)
     joints = validate_joints(joints).astype(np.float64)
     model = violinist.model
     start = violinist.home_qpos() if qpos0 is None else _check_qpos(model, qpos0)

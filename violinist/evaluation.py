@@ -188,13 +188,11 @@ def body_mount(a2b_joints: np.ndarray) -> np.ndarray:
     """Shoulder-mount poses (T, 7) of the body fitted to an A2B skeleton, as the pipeline
     hangs the refined arm: torso, neck and left arm by IK, then the thorax frame."""
     from policies.rollout import mount_from_body
-    from sim.body import ALL_JOINTS, RIGHT_ARM_JOINTS, Violinist
-    from sim.ik import RETARGET_SITES, retarget_skeleton
+    from sim.body import Violinist
+    from sim.ik import retarget_skeleton
 
     body = Violinist()
-    joints = tuple(j for j in ALL_JOINTS if j not in RIGHT_ARM_JOINTS)
-    sites = tuple(s for s in RETARGET_SITES if s not in ("right_elbow", "right_wrist"))
-    qpos = retarget_skeleton(body, a2b_joints, joint_names=joints, sites=sites)
+    qpos = retarget_skeleton(body, a2b_joints, right_arm=False)
     return mount_from_body(body, qpos)
 
 

@@ -108,9 +108,8 @@ class Pipeline:
                         ) -> Analysis:
         """Mono 44.1 kHz samples (n,) -> Analysis (features, A2B, body poses, refined poses)."""
         from models.features import compute_features
-        from sim.body import ALL_JOINTS, RIGHT_ARM_JOINTS
         from sim.bow_placement import place_bow
-        from sim.ik import RETARGET_SITES, retarget_skeleton
+        from sim.ik import retarget_skeleton
 
         timings = {} if timings is None else timings
         with _timed(timings, "features"):
@@ -119,13 +118,9 @@ class Pipeline:
             a2b_joints = self.a2b.predict(features)
         # The refined right arm replaces the IK one, so IK fits it only when it is shown.
         need_ik_arm = self.policy is None or self.options.compare
-        fitted, sites = ALL_JOINTS, RETARGET_SITES
-        if not need_ik_arm:
-            fitted = tuple(j for j in ALL_JOINTS if j not in RIGHT_ARM_JOINTS)
-            sites = tuple(s for s in RETARGET_SITES if s not in ("right_elbow", "right_wrist"))
         with _timed(timings, "retarget"):
-            a2b_qpos = retarget_skeleton(self.body, a2b_joints, joint_names=fitted, sites=sites,
-                                         steps_per_frame=RETARGET_STEPS)
+            a2b_qpos = retarget_skeleton(self.body, a2b_joints, steps_per_frame=RETARGET_STEPS,
+                                         right_arm=need_ik_arm)
         qpos = a2b_qpos
         refined = False
         if self.policy is not None:
