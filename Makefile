@@ -29,13 +29,19 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/violinist bench
 
-# Reproduce the shipped A2B checkpoint (performer data from ../shared, then training).
+# Reproduce the shipped A2B checkpoint (performer data from ../shared, then training; about
+# 5 minutes on a 2-core CPU). The real recordings are played by three performer styles
+# (--seed 0, 1, 2); seed 0 is also the evaluation's ground truth.
 SHARED_DATA ?= ../shared/data/bach-violin
 BWV1004 := $(foreach k,1 2 3 4,--score $(SHARED_DATA)/scores/bwv1004/bwv1004_mov$(k).mxl)
+A2B_DATA := --data data/a2b/bach-same --data data/a2b/bach-same-s1 --data data/a2b/bach-same-s2 \
+  --data data/a2b/bwv1004-same
 a2b-checkpoint: $(STAMP)
 	$(BIN)/violinist synth --bach-violin $(SHARED_DATA) --same-body -o data/a2b/bach-same --no-progress
+	$(BIN)/violinist synth --bach-violin $(SHARED_DATA) --same-body --seed 1 -o data/a2b/bach-same-s1 --no-progress
+	$(BIN)/violinist synth --bach-violin $(SHARED_DATA) --same-body --seed 2 -o data/a2b/bach-same-s2 --no-progress
 	$(BIN)/violinist synth $(BWV1004) --violinists 2 --same-body -o data/a2b/bwv1004-same --no-progress
-	$(BIN)/violinist train a2b --data data/a2b/bach-same --data data/a2b/bwv1004-same \
+	$(BIN)/violinist train a2b $(A2B_DATA) \
 	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
 	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
 

@@ -7,9 +7,15 @@ coefficients of pose ``t - d`` at step ``t``, and the first ``d`` steps carry no
 Batches are random crops of ``tbptt + d`` steps from these sequences (zero-padded and masked
 when a sequence is shorter), every crop starting from the zero LSTM state; gradients flow back
 at most ``tbptt`` steps. One epoch draws enough crops to cover the training steps once (and
-at least ``MIN_BATCHES_PER_EPOCH`` batches); the validation loss (masked MSE on PCA
-coefficients over whole validation sequences) decides early stopping, and the best epoch's
-weights are kept.
+at least ``MIN_BATCHES_PER_EPOCH`` batches); the validation loss over whole validation
+sequences decides early stopping, and the best epoch's weights are kept.
+
+The loss is the masked MSE on PCA coefficients plus ``wrist_velocity_weight`` times a
+direction-free velocity term on the right wrist (:class:`WristVelocityTerm`). With the MSE
+alone the network cannot tell a down-bow from an up-bow, hedges between them, and the bow
+hand barely moves (the seed's "relatively fixed" right hand): on the held-out recording its
+bowing-attack F1 was no better than that of A2B fed another piece's audio. The velocity term
+rewards reversing where the ground truth reverses, whichever way the stroke goes.
 
 Deterministic on CPU: the same seed and data give bit-identical weights (random, numpy and
 torch seeded, deterministic algorithms on, one data order, no worker processes).
@@ -34,10 +40,13 @@ from models.a2b import A2BConfig, A2BModel, A2BNet, check_features, pad_end, run
 from models.errors import DatasetError, ViolinistError
 from models.features import FEATURE_DIM, FeatureStats
 from models.io import atomic_path
-from models.skeleton import FPS, NUM_JOINTS, PCA, ROOT, Normalizer, validate_joints
+from models.skeleton import (FPS, NUM_JOINTS, PCA, RIGHT_ELBOW, RIGHT_WRIST, ROOT, Normalizer,
+                             validate_joints)
 
 VAL_FRACTION = 0.2
 """Share of the frames :func:`split_by_piece` aims to hold out for validation."""
+WRIST_VELOCITY_SIGNS = ("window", "axis")
+"""Sign freedom of the wrist velocity term: one sign per window, or one per window and axis."""
 MIN_BATCHES_PER_EPOCH = 16
 """Fewest optimiser steps an epoch takes, so that patience is not spent on a handful of steps."""
 
@@ -90,6 +99,10 @@ class TrainConfig:
     n_pca: int | None = None
     pca_variance: float = 0.999
     seed: int = 0
+    wrist_velocity_weight: float = 3.0
+    wrist_velocity_window: int = 10
+    wrist_velocity_sign: str = "window"
+    wrist_velocity_with_elbow: bool = True
 
     def __post_init__(self) -> None:
         for name in ("batch_size", "max_epochs", "patience"):
@@ -103,6 +116,15 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.pca_variance must be in (0, 1], got {self.pca_variance}")
         if self.learning_rate <= 0 or self.max_grad_norm <= 0:
             raise ValueError("TrainConfig.learning_rate and max_grad_norm must be > 0")
+        if not math.isfinite(self.wrist_velocity_weight) or self.wrist_velocity_weight < 0:
+            raise ValueError("TrainConfig.wrist_velocity_weight must be >= 0, got "
+                             f"{self.wrist_velocity_weight}")
+        if self.wrist_velocity_window < 2:
+            raise ValueError("TrainConfig.wrist_velocity_window must be >= 2 frames, got "
+                             f"{self.wrist_velocity_window}")
+        if self.wrist_velocity_sign not in WRIST_VELOCITY_SIGNS:
+            raise ValueError(f"TrainConfig.wrist_velocity_sign must be one of "
+                             f"{WRIST_VELOCITY_SIGNS}, got {self.wrist_velocity_sign!r}")
 
     @property
     def crop_steps(self) -> int:
@@ -112,10 +134,17 @@ class TrainConfig:
 
 @dataclass
 class TrainHistory:
-    """Per-epoch losses (masked MSE on PCA coefficients) and the run's summary."""
+    """Per-epoch losses and the run's summary.
+
+    ``train_loss`` and ``val_loss`` (the early-stopping criterion) are the masked MSE on PCA
+    coefficients plus the weighted wrist velocity term; ``val_mse`` and
+    ``val_wrist_velocity`` are the two parts of ``val_loss`` (unweighted).
+    """
 
     train_loss: list[float] = field(default_factory=list)
     val_loss: list[float] = field(default_factory=list)
+    val_mse: list[float] = field(default_factory=list)
+    val_wrist_velocity: list[float] = field(default_factory=list)
     epoch_seconds: list[float] = field(default_factory=list)
     best_epoch: int = -1
     best_val_loss: float = math.inf
@@ -130,6 +159,8 @@ class TrainHistory:
         return {
             "train_loss": [float(v) for v in self.train_loss],
             "val_loss": [float(v) for v in self.val_loss],
+            "val_mse": [float(v) for v in self.val_mse],
+            "val_wrist_velocity": [float(v) for v in self.val_wrist_velocity],
             "best_epoch": int(self.best_epoch),
             "best_val_loss": float(self.best_val_loss),
             "baseline_val_loss": float(self.baseline_val_loss),
@@ -326,24 +357,111 @@ def _draw_batch(data: Sequence[_Aligned], rng: np.random.Generator, batch: int, 
     return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(m)
 
 
+@dataclass(frozen=True)
+class WristVelocityTerm:
+    """The direction-free right-wrist velocity term of the training loss.
+
+    The bow arm's motion reverses at every bow change, but whether a stroke goes down or up
+    is not in the audio: with a plain MSE the network hedges between the two and the wrist
+    barely moves. This term compares the wrist's frame-to-frame velocity with the ground
+    truth's up to one sign per window of ``window`` frames (windows overlap by half): a
+    prediction that reverses where the ground truth reverses, in either direction, costs
+    nothing; a missing or extra reversal inside a window costs. ``basis`` (K, 3) maps PCA
+    coefficients to the normalised right-wrist coordinates; ``scale`` is the training data's
+    mean squared wrist velocity (normalised units per frame, squared), so the term is about 1
+    for a still wrist; ``per_axis`` gives each axis its own sign.
+    """
+
+    basis: torch.Tensor
+    scale: float
+    weight: float
+    window: int
+    per_axis: bool = False
+
+    @classmethod
+    def from_pca(cls, pca: PCA, data: Sequence["_Aligned"], config: TrainConfig
+                 ) -> "WristVelocityTerm | None":
+        """The term for ``config`` (None when its weight is 0), scaled on the training data."""
+        if config.wrist_velocity_weight == 0.0:
+            return None
+        joints = (RIGHT_ELBOW, RIGHT_WRIST) if config.wrist_velocity_with_elbow else (RIGHT_WRIST,)
+        columns = [3 * j + axis for j in joints for axis in range(3)]
+        basis = torch.from_numpy(np.ascontiguousarray(pca.components[:, columns], np.float32))
+        squares, count = 0.0, 0.0
+        for d in data:
+            v = np.diff(d.targets @ basis.numpy(), axis=0)
+            keep = (d.mask[1:] * d.mask[:-1])[:, None]
+            squares += float((v ** 2 * keep).sum(dtype=np.float64))
+            count += float(keep.sum()) * len(columns)
+        scale = max(squares / max(count, 1.0), 1e-12)
+        return cls(basis=basis, scale=scale, weight=config.wrist_velocity_weight,
+                   window=config.wrist_velocity_window,
+                   per_axis=config.wrist_velocity_sign == "axis")
+
+    def _windows(self, values: torch.Tensor) -> torch.Tensor:
+        """(B, L, ...) -> (B, n, ..., W): overlapping windows, the end zero-padded to fit."""
+        length = values.shape[1]
+        window = min(self.window, length)
+        stride = max(window // 2, 1)
+        pad = (-(length - window)) % stride
+        if pad:
+            values = torch.cat([values, values.new_zeros((values.shape[0], pad)
+                                                         + tuple(values.shape[2:]))], dim=1)
+        return values.unfold(1, window, stride)
+
+    def count(self, mask: torch.Tensor) -> float:
+        """Velocity samples (frames x 3 axes, overlaps counted) the mask (B, S) leaves."""
+        if mask.shape[1] < 2:
+            return 0.0
+        keep = mask[:, 1:] * mask[:, :-1]
+        return float(self._windows(keep).sum()) * self.basis.shape[1]
+
+    def error(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
+              ) -> torch.Tensor:
+        """Summed, scaled squared velocity error up to a sign per window (a scalar tensor).
+
+        ``pred``, ``target`` (B, S, K) coefficients; ``mask`` (B, S) of 0/1. Per window the
+        error is ``min over s of sum ||v_pred - s v_true||^2 = sum |v_pred|^2 + sum |v_true|^2
+        - 2 |sum v_pred . v_true|`` (per axis with ``per_axis``), over frames both masks keep.
+        """
+        if pred.shape[1] < 2:
+            return pred.sum() * 0.0
+        keep = (mask[:, 1:] * mask[:, :-1]).unsqueeze(-1)  # (B, S-1, 1)
+        target = torch.nan_to_num(target)
+        v_pred = torch.diff(pred @ self.basis, dim=1) * keep  # (B, S-1, C)
+        v_true = torch.diff(target @ self.basis, dim=1) * keep
+        w_pred, w_true = self._windows(v_pred), self._windows(v_true)  # (B, n, C, W)
+        power = (w_pred.square() + w_true.square()).sum(dim=(-2, -1))
+        overlap = (w_pred * w_true).sum(dim=-1)  # (B, n, C)
+        agree = overlap.abs().sum(dim=-1) if self.per_axis else overlap.sum(dim=-1).abs()
+        return (power - 2.0 * agree).sum() / self.scale
+
+
 def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
-               mask: torch.Tensor, tbptt: int, max_grad_norm: float) -> float:
+               mask: torch.Tensor, tbptt: int, max_grad_norm: float,
+               velocity: WristVelocityTerm | None = None) -> float:
     """One optimiser step on a batch (B, S, ...) with truncated BPTT every ``tbptt`` steps.
 
-    The loss is the masked MSE over the whole batch; the state is detached between windows.
-    Returns the loss.
+    The loss is the masked MSE over the whole batch, plus ``velocity.weight`` times the
+    :class:`WristVelocityTerm` (per velocity sample) when given; the state is detached between
+    windows. Returns the loss.
     """
     net.train()
     optimizer.zero_grad(set_to_none=True)
     count = mask.sum() * y.shape[-1]
     if float(count) == 0.0:
         return math.nan
+    slices = [slice(start, start + tbptt) for start in range(0, x.shape[1], tbptt)]
+    velocity_count = (sum(velocity.count(mask[:, sl]) for sl in slices)
+                      if velocity is not None else 0.0)
     state = None
     total = 0.0
-    for start in range(0, x.shape[1], tbptt):
-        sl = slice(start, start + tbptt)
+    for sl in slices:
         pred, state = net(x[:, sl], state)
         loss = masked_squared_error(pred, y[:, sl], mask[:, sl]) / count
+        if velocity_count > 0.0:
+            loss = loss + velocity.weight * velocity.error(pred, y[:, sl], mask[:, sl]) / (
+                velocity_count)
         loss.backward()
         total += float(loss.detach())
         state = (state[0].detach(), state[1].detach())
@@ -352,21 +470,43 @@ def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y
     return total
 
 
-def evaluate_loss(net: torch.nn.Module, data: Sequence[_Aligned]) -> float:
-    """Masked MSE over whole sequences (eval mode, zero start state), weighted by frames."""
-    err, count = 0.0, 0.0
+def evaluate_loss(net: torch.nn.Module, data: Sequence[_Aligned],
+                  velocity: WristVelocityTerm | None = None) -> tuple[float, float]:
+    """(masked MSE, wrist velocity term) over whole sequences (eval mode, zero start state).
+
+    Both are weighted by frames; the velocity term is 0 without ``velocity``. The training
+    loss's counterpart is ``mse + velocity.weight * term``.
+    """
+    err, count, v_err, v_count = 0.0, 0.0, 0.0, 0.0
     for d in data:
         pred = run_chunked(net, torch.from_numpy(d.inputs)[None])[0].numpy()
         w = d.mask[:, None]
         err += float(((pred - d.targets) ** 2 * w).sum(dtype=np.float64))
         count += float(w.sum()) * d.targets.shape[1]
-    return err / max(count, 1.0)
+        if velocity is not None:
+            mask = torch.from_numpy(d.mask)[None]
+            with torch.no_grad():
+                v_err += float(velocity.error(torch.from_numpy(pred)[None],
+                                              torch.from_numpy(d.targets)[None], mask))
+            v_count += velocity.count(mask)
+    return err / max(count, 1.0), v_err / max(v_count, 1.0)
 
 
-def _baseline_loss(data: Sequence[_Aligned]) -> float:
+def _baseline_loss(data: Sequence[_Aligned], velocity: WristVelocityTerm | None = None
+                   ) -> float:
+    """Validation loss of always predicting the mean pose (all coefficients 0)."""
     err = sum(float((d.targets ** 2 * d.mask[:, None]).sum(dtype=np.float64)) for d in data)
     count = sum(float(d.mask.sum()) * d.targets.shape[1] for d in data)
-    return err / max(count, 1.0)
+    loss = err / max(count, 1.0)
+    if velocity is not None:
+        v_err = v_count = 0.0
+        for d in data:
+            target = torch.from_numpy(d.targets)[None]
+            mask = torch.from_numpy(d.mask)[None]
+            v_err += float(velocity.error(torch.zeros_like(target), target, mask))
+            v_count += velocity.count(mask)
+        loss += velocity.weight * v_err / max(v_count, 1.0)
+    return loss
 
 
 @contextmanager
@@ -438,7 +578,8 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
         normalised = normalizer.transform(np.concatenate([s.joints for s in train]))
         total_var = float(normalised.var(axis=0, ddof=1, dtype=np.float64).sum())
         ratio = min(1.0, float(pca.explained_variance.sum()) / max(total_var, 1e-12))
-        history = TrainHistory(baseline_val_loss=_baseline_loss(val_data),
+        velocity = WristVelocityTerm.from_pca(pca, train_data, config)
+        history = TrainHistory(baseline_val_loss=_baseline_loss(val_data, velocity),
                                n_pca=pca.n_components, explained_variance_ratio=ratio)
         best_state = copy.deepcopy(net.state_dict())
         since_best = 0
@@ -449,12 +590,16 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
             losses, weights = [], []
             for _ in range(batches):
                 x, y, m = _draw_batch(train_data, rng, config.batch_size, steps)
-                loss = train_step(net, optimizer, x, y, m, net_config.tbptt, config.max_grad_norm)
+                loss = train_step(net, optimizer, x, y, m, net_config.tbptt, config.max_grad_norm,
+                                  velocity)
                 if not math.isnan(loss):
                     losses.append(loss)
                     weights.append(float(m.sum()))
             train_loss = float(np.average(losses, weights=weights)) if losses else math.nan
-            val_loss = evaluate_loss(net, val_data)
+            val_mse, val_velocity = evaluate_loss(net, val_data, velocity)
+            val_loss = val_mse + (velocity.weight * val_velocity if velocity else 0.0)
+            history.val_mse.append(val_mse)
+            history.val_wrist_velocity.append(val_velocity)
             history.train_loss.append(train_loss)
             history.val_loss.append(val_loss)
             history.epoch_seconds.append(time.perf_counter() - t0)

@@ -27,6 +27,7 @@ from models.a2b import (
 from models.a2b_train import (
     TrainConfig,
     TrainingSequence,
+    WristVelocityTerm,
     masked_mse,
     sequences_from_folder,
     sequences_from_kao_su,
@@ -91,7 +92,9 @@ def synthetic_sequence(piece: str, seed: int, frames: int = 600) -> TrainingSequ
 
 
 LEARN_CONFIG = TrainConfig(net=A2BConfig(hidden=32, delay=3, tbptt=100), batch_size=8,
-                           batches_per_epoch=3, max_epochs=20, learning_rate=1e-2)
+                           batches_per_epoch=3, max_epochs=20, learning_rate=1e-2,
+                           wrist_velocity_weight=0.0)
+"""Plain masked MSE: the tests of the training loop's arithmetic use this."""
 
 
 # --------------------------------------------------------------------------- network, inference
@@ -237,7 +240,7 @@ def test_early_stopping_keeps_the_best_epoch():
 
     data = [_align(s, model.feature_stats, model.normalizer, model.pca, model.config.delay)
             for s in val]
-    assert evaluate_loss(model.net, data) == pytest.approx(history.best_val_loss, rel=1e-6)
+    assert evaluate_loss(model.net, data)[0] == pytest.approx(history.best_val_loss, rel=1e-6)
 
 
 def test_training_is_bit_identical_for_the_same_seed():
@@ -461,3 +464,139 @@ def test_sequences_from_folder_cuts_to_common_length_and_caches(tmp_path, monkey
     fake.load_dataset = lambda folder: []
     with pytest.raises(DatasetError):
         sequences_from_folder(tmp_path)
+
+
+# --------------------------------------------------------------------------- wrist velocity term
+
+
+def triangle(frames: int, period: int, phase: int = 0) -> np.ndarray:
+    """A zig-zag (frames,) that reverses every ``period`` frames: a bow going back and forth."""
+    t = (np.arange(frames) + phase) % (2 * period)
+    return np.where(t < period, t, 2 * period - t).astype(np.float32) / period
+
+
+def wrist_term(per_axis: bool = False, window: int = 10) -> WristVelocityTerm:
+    """The term on 3 coefficients that are the wrist's x, y, z themselves, unscaled."""
+    return WristVelocityTerm(basis=torch.eye(3), scale=1.0, weight=1.0, window=window,
+                             per_axis=per_axis)
+
+
+def as_batch(*columns: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.stack(columns, axis=-1)[None].astype(np.float32))
+
+
+def test_wrist_velocity_term_ignores_the_bow_direction_but_not_the_timing():
+    term = wrist_term()
+    zig = triangle(120, 10)
+    target = as_batch(zig, 0.5 * zig, -zig)
+    mask = torch.ones(1, 120)
+    assert float(term.error(target, target, mask)) == pytest.approx(0.0, abs=1e-5)
+    # the other bow direction throughout: the same reversals, no cost
+    assert float(term.error(-target, target, mask)) == pytest.approx(0.0, abs=1e-5)
+    # reversals 3 frames late cost; a still wrist costs the target's velocity power
+    late = as_batch(*(np.roll(c, 3) for c in (zig, 0.5 * zig, -zig)))
+    still = torch.zeros_like(target)
+    power = float(term.error(still, target, mask))
+    assert power > 0
+    assert 0 < float(term.error(late, target, mask)) < 2 * power
+    # a sign flip where the truth keeps going (an extra reversal) costs inside its windows
+    flipped = target.clone()
+    flipped[0, 65:] = 2 * flipped[0, 64] - flipped[0, 65:]
+    assert float(term.error(flipped, target, mask)) > 0.01 * power
+
+
+def test_wrist_velocity_term_one_sign_per_window_or_per_axis():
+    zig = triangle(80, 8)
+    target = as_batch(zig, zig, zig)
+    mixed = as_batch(zig, -zig, zig)  # y goes the other way
+    mask = torch.ones(1, 80)
+    assert float(wrist_term().error(mixed, target, mask)) > 0
+    assert float(wrist_term(per_axis=True).error(mixed, target, mask)) == pytest.approx(
+        0.0, abs=1e-5)
+
+
+def test_wrist_velocity_term_ignores_masked_frames():
+    term = wrist_term()
+    rng = np.random.default_rng(0)
+    target = as_batch(*(rng.standard_normal(60) for _ in range(3)))
+    pred = as_batch(*(rng.standard_normal(60) for _ in range(3)))
+    mask = torch.ones(1, 60)
+    mask[0, :5] = 0.0
+    mask[0, 50:] = 0.0
+    other = target.clone()
+    other[0, :5] = float("nan")
+    other[0, 50:] = 1e3
+    assert float(term.error(pred, other, mask)) == pytest.approx(
+        float(term.error(pred, target, mask)), rel=1e-6)
+    # velocity samples: both neighbours kept (44 of them), each in one or two windows, x 3 axes
+    count = term.count(mask)
+    assert 3 * 44 <= count <= 2 * 3 * 44
+
+
+def test_wrist_velocity_term_is_scaled_to_the_training_data():
+    train = [synthetic_sequence("a", 1), synthetic_sequence("b", 2)]
+    config = replace(LEARN_CONFIG, wrist_velocity_weight=2.0)
+    from models.a2b_train import _align, fit_statistics
+
+    stats, normalizer, pca, _ = fit_statistics(train, config)
+    data = [_align(s, stats, normalizer, pca, config.net.delay) for s in train]
+    assert WristVelocityTerm.from_pca(pca, data, LEARN_CONFIG) is None  # weight 0: plain MSE
+    term = WristVelocityTerm.from_pca(pca, data, config)
+    assert term.weight == 2.0 and term.window == config.wrist_velocity_window
+    errors = counts = 0.0
+    for d in data:  # a still wrist costs about 1 per velocity sample
+        target = torch.from_numpy(d.targets)[None]
+        mask = torch.from_numpy(d.mask)[None]
+        errors += float(term.error(torch.zeros_like(target), target, mask))
+        counts += term.count(mask)
+    assert errors / counts == pytest.approx(1.0, rel=0.1)
+
+
+def test_train_config_checks_the_velocity_settings():
+    for bad in ({"wrist_velocity_weight": -1.0}, {"wrist_velocity_weight": float("nan")},
+                {"wrist_velocity_window": 1}, {"wrist_velocity_sign": "joint"}):
+        with pytest.raises(ValueError, match="wrist_velocity"):
+            TrainConfig(**bad)
+
+
+def bowing_sequence(piece: str, seed: int, frames: int = 900) -> TrainingSequence:
+    """Bow strokes of random lengths, each starting with an audible 'attack' in feature 0, in
+    a direction the audio does not tell (the first stroke's is random): the wrist's x zig-zags,
+    reversing at every attack."""
+    rng = np.random.default_rng(seed)
+    feats = 0.3 * rng.standard_normal((frames, 28))
+    x = np.zeros(frames)
+    direction = rng.choice([-1.0, 1.0])
+    t = 0
+    while t < frames:
+        length = int(rng.integers(6, 16))
+        feats[t, 0] += 4.0
+        steps = np.arange(1, min(length, frames - t) + 1)
+        x[t:t + len(steps)] = (x[t - 1] if t else 0.0) + direction * 0.004 * steps
+        direction = -direction
+        t += length
+    base = np.random.default_rng(99).uniform(-0.5, 0.5, (15, 3))
+    base[0] = (0.0, 0.0, 1.0)
+    joints = np.repeat(base[None], frames, axis=0)
+    joints[:, RIGHT_WRIST, 0] += x
+    return TrainingSequence(features=feats.astype(np.float32), joints=joints.astype(np.float32),
+                            piece=piece, name=f"{piece}-{seed}")
+
+
+def test_velocity_term_teaches_reversals_that_plain_mse_averages_away():
+    from models.metrics import bowing_attack_f1
+
+    train = [bowing_sequence(p, seed) for seed, p in enumerate("aabbcc")]
+    val = [bowing_sequence("v", 10)]
+    test = bowing_sequence("t", 20)
+    base = replace(LEARN_CONFIG, net=A2BConfig(hidden=32, delay=3, tbptt=100), max_epochs=25,
+                   patience=25, batches_per_epoch=4)
+    scores = {}
+    for weight in (0.0, 30.0):
+        model, _ = train_a2b(train, val, replace(base, wrist_velocity_weight=weight),
+                             progress=False)
+        pred = model.predict(test.features)
+        # x only: the other axes do not move in the truth
+        scores[weight] = bowing_attack_f1(pred, test.joints)["f1_x"]
+    assert scores[30.0] > scores[0.0] + 0.1
+    assert scores[30.0] > 0.6

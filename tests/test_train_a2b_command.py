@@ -78,6 +78,10 @@ def test_train_writes_a_loadable_checkpoint_naming_data_and_command(tiny_data, t
     assert len(manifest["metrics"]["history"]["val_loss"]) == 2
     assert manifest["metrics"]["best_val_loss"] == min(manifest["metrics"]["history"]["val_loss"])
     assert manifest["metrics"]["n_pca"] == model.config.n_pca
+    # the loss's velocity term is recorded with its settings and per-epoch values
+    assert manifest["train_config"]["wrist_velocity_weight"] == 3.0
+    assert manifest["train_config"]["wrist_velocity_with_elbow"] is True
+    assert len(manifest["metrics"]["history"]["val_wrist_velocity"]) == 2
     # the JSON beside it is the same manifest
     beside = json.loads(out.with_suffix(".json").read_text())
     assert beside["data"] == manifest["data"] and beside["command"] == manifest["command"]
@@ -105,6 +109,9 @@ def test_same_seed_same_weights(tiny_data, tmp_path, monkeypatch):
     (["--val-piece", "nope"], "no such piece in the data: nope"),
     (["--val-piece", "beta", "--exclude-piece", "beta"], "both validated on and excluded"),
     (["--epochs", "0"], "--epochs must be >= 1"),
+    (["--wrist-velocity-weight", "-1"], "--wrist-velocity-weight must be >= 0"),
+    (["--wrist-velocity-weight", "nan"], "--wrist-velocity-weight must be >= 0"),
+    (["--wrist-velocity-window", "1"], "--wrist-velocity-window must be >= 2"),
 ])
 def test_bad_pieces_and_options_fail_in_one_line(tiny_data, tmp_path, monkeypatch, capsys,
                                                  extra, message):

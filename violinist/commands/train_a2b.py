@@ -5,6 +5,7 @@ writes the checkpoint and its manifest (JSON beside it)."""
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 HELP = "train the A2B audio-to-body LSTM on dataset folders (split by piece)"
@@ -20,7 +21,7 @@ KAO_SU_VAL_PIECE = "kao-su-val"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from models.a2b import A2BConfig
-    from models.a2b_train import TrainConfig
+    from models.a2b_train import WRIST_VELOCITY_SIGNS, TrainConfig
 
     net, train = A2BConfig(), TrainConfig()
     parser.add_argument("--data", type=Path, action="append", default=[], metavar="DIR",
@@ -39,6 +40,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default {train.patience})")
     parser.add_argument("--hidden", type=int, default=net.hidden,
                         help=f"LSTM hidden units (default {net.hidden})")
+    parser.add_argument("--wrist-velocity-weight", type=float,
+                        default=train.wrist_velocity_weight, metavar="W",
+                        help="weight of the direction-free right-wrist velocity term of the "
+                             f"loss, 0 for plain MSE (default {train.wrist_velocity_weight:g})")
+    parser.add_argument("--wrist-velocity-window", type=int,
+                        default=train.wrist_velocity_window, metavar="FRAMES",
+                        help="frames that share one sign in that term (default "
+                             f"{train.wrist_velocity_window})")
+    parser.add_argument("--wrist-velocity-sign", choices=WRIST_VELOCITY_SIGNS,
+                        default=train.wrist_velocity_sign,
+                        help="one sign per window, or per window and axis (default "
+                             f"{train.wrist_velocity_sign})")
+    parser.add_argument("--wrist-velocity-with-elbow", action=argparse.BooleanOptionalAction,
+                        default=train.wrist_velocity_with_elbow,
+                        help="the velocity term also covers the right elbow, one sign for both "
+                             "(default: on)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
                         help=f"feature cache folder (default {FEATURE_CACHE} in the repository)")
@@ -157,8 +174,18 @@ def run(args: argparse.Namespace) -> int:
                                   default_val=default_val)
     load_s = time.perf_counter() - started
 
+    if not math.isfinite(args.wrist_velocity_weight) or args.wrist_velocity_weight < 0:
+        raise DatasetError(f"--wrist-velocity-weight must be >= 0, got "
+                           f"{args.wrist_velocity_weight}")
+    if args.wrist_velocity_window < 2:
+        raise DatasetError(f"--wrist-velocity-window must be >= 2, got "
+                           f"{args.wrist_velocity_window}")
     config = TrainConfig(net=A2BConfig(hidden=args.hidden), max_epochs=args.epochs,
-                         patience=args.patience, seed=args.seed)
+                         patience=args.patience, seed=args.seed,
+                         wrist_velocity_weight=args.wrist_velocity_weight,
+                         wrist_velocity_window=args.wrist_velocity_window,
+                         wrist_velocity_sign=args.wrist_velocity_sign,
+                         wrist_velocity_with_elbow=args.wrist_velocity_with_elbow)
     started = time.perf_counter()
     model, history = train_a2b(train, val, config, progress=progress)
     train_s = time.perf_counter() - started
@@ -187,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
         "stopped_early": summary["stopped_early"],
         "load_seconds": load_s,
         "train_seconds": train_s,
-        "history": {"train_loss": summary["train_loss"], "val_loss": summary["val_loss"]},
+        "history": {key: summary[key] for key in ("train_loss", "val_loss", "val_mse",
+                                                  "val_wrist_velocity")},
     }
     manifest = {
         "version": MANIFEST_VERSION,
@@ -198,7 +226,11 @@ def run(args: argparse.Namespace) -> int:
         "metrics": metrics,
         "seed": args.seed,
         "train_config": {"hidden": args.hidden, "max_epochs": args.epochs,
-                         "patience": args.patience},
+                         "patience": args.patience,
+                         "wrist_velocity_weight": args.wrist_velocity_weight,
+                         "wrist_velocity_window": args.wrist_velocity_window,
+                         "wrist_velocity_sign": args.wrist_velocity_sign,
+                         "wrist_velocity_with_elbow": args.wrist_velocity_with_elbow},
     }
     out = save_checkpoint(model, args.out, manifest)
     _write_json(out.with_suffix(".json"), manifest)
