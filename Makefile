@@ -7,7 +7,7 @@ export MUJOCO_GL ?= egl
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.cache/numba
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test test-slow bench venv clean a2b-checkpoint ddpg-checkpoint
+.PHONY: demo test test-slow bench venv clean a2b-checkpoint a2b-study ddpg-checkpoint
 
 venv: $(STAMP)
 
@@ -30,7 +30,7 @@ bench: $(STAMP)
 	$(BIN)/violinist bench
 
 # Reproduce the shipped A2B checkpoint (performer data from ../shared, then training; about
-# 5 minutes on a 2-core CPU). The real recordings are played by three performer styles
+# 3 minutes on a 2-core CPU). The real recordings are played by three performer styles
 # (--seed 0, 1, 2); seed 0 is also the evaluation's ground truth.
 SHARED_DATA ?= ../shared/data/bach-violin
 BWV1004 := $(foreach k,1 2 3 4,--score $(SHARED_DATA)/scores/bwv1004/bwv1004_mov$(k).mxl)
@@ -44,6 +44,22 @@ a2b-checkpoint: $(STAMP)
 	$(BIN)/violinist train a2b $(A2B_DATA) \
 	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
 	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
+
+# The seed and held-out-piece study of the README (about 20 minutes after a2b-checkpoint's
+# data exists): each run trains a checkpoint under runs/a2b-study and prints its A2B table.
+A2B_STUDY := bwv1002_mov7:1: bwv1002_mov7:2: bwv1002_mov7:0:--wrist-velocity-weight=0 \
+  bwv1002_mov6:0: bwv1002_mov6:0:--wrist-velocity-weight=0 \
+  bwv1003_mov3:0: bwv1003_mov3:0:--wrist-velocity-weight=0
+a2b-study: $(STAMP)
+	@for run in $(A2B_STUDY); do \
+	  piece=$${run%%:*}; rest=$${run#*:}; seed=$${rest%%:*}; extra=$${rest#*:}; \
+	  name=$$piece-seed$$seed$${extra:+-mse}; \
+	  echo "== held out $$piece, seed $$seed $${extra:-(velocity term on)}"; \
+	  $(BIN)/violinist train a2b $(A2B_DATA) --exclude-piece $$piece --val-piece bwv1004_mov2 \
+	    --seed $$seed $$extra --no-progress -o runs/a2b-study/$$name.pt > /dev/null || exit 1; \
+	  $(BIN)/violinist evaluate --data data/a2b/bach-same --checkpoint runs/a2b-study/$$name.pt \
+	    --no-refiners -o runs/a2b-study/$$name || exit 1; \
+	done
 
 # Reproduce the shipped DDPG bowing-arm policy (performer motion of the aligned recordings,
 # A2B's held-out piece held out here too; about 10 minutes on a 2-core CPU).

@@ -363,13 +363,14 @@ class WristVelocityTerm:
 
     The bow arm's motion reverses at every bow change, but whether a stroke goes down or up
     is not in the audio: with a plain MSE the network hedges between the two and the wrist
-    barely moves. This term compares the wrist's frame-to-frame velocity with the ground
-    truth's up to one sign per window of ``window`` frames (windows overlap by half): a
-    prediction that reverses where the ground truth reverses, in either direction, costs
-    nothing; a missing or extra reversal inside a window costs. ``basis`` (K, 3) maps PCA
-    coefficients to the normalised right-wrist coordinates; ``scale`` is the training data's
-    mean squared wrist velocity (normalised units per frame, squared), so the term is about 1
-    for a still wrist; ``per_axis`` gives each axis its own sign.
+    barely moves. This term compares the wrist's (by default also the elbow's, so the arm
+    moves as one) frame-to-frame velocity with the ground truth's up to one sign per window
+    of ``window`` frames (windows overlap by half): a prediction that reverses where the
+    ground truth reverses, in either direction, costs nothing; a missing or extra reversal
+    inside a window costs. ``basis`` (K, C) maps PCA coefficients to the C = 3 or 6
+    normalised coordinates (wrist, or elbow and wrist); ``scale`` is the training data's mean
+    squared velocity of those (normalised units per frame, squared), so the term is about 1
+    for a still arm; ``per_axis`` gives each coordinate its own sign.
     """
 
     basis: torch.Tensor
