@@ -13,7 +13,7 @@ from models.a2b import A2BConfig, A2BModel, save_checkpoint
 from models.errors import ViolinistError
 from models.features import FEATURE_DIM, FeatureStats
 from models.metrics import evaluate_sequences
-from models.skeleton import PCA, Normalizer
+from models.skeleton import PCA, RIGHT_WRIST, Normalizer
 from test_train_a2b_command import tiny_motion, write_tiny_dataset
 from violinist import evaluation as ev
 from violinist.cli import main
@@ -67,6 +67,23 @@ def test_fit_length_cuts_and_tiles_from_the_start():
         ev.fit_length(np.zeros((0, 2)), 3)
 
 
+def test_time_shifted_row_is_the_mean_over_circular_shifts():
+    rng = np.random.default_rng(0)
+    frames = 200
+    gt = np.repeat(tiny_motion(1, seed=0), frames, axis=0)
+    # a wrist that reverses at irregular moments (about every 20 frames) on every axis
+    direction = np.cumprod(np.where(rng.random((frames, 3)) < 0.05, -1.0, 1.0), axis=0)
+    gt[:, RIGHT_WRIST] += np.cumsum(direction, axis=0) * 0.002
+    scores = ev.time_shifted_metrics(gt.copy(), gt, shifts=4)
+    offsets = [max(1, int(round(frames * f))) for f in np.linspace(0.1, 0.9, 4)]
+    rolled = [evaluate_sequences(np.roll(gt, k, axis=0), gt) for k in offsets]
+    for key in ("l1", "bowing_f1", "rom_ratio"):
+        assert scores[key] == pytest.approx(np.mean([r[key] for r in rolled]))
+    # the truth itself at the wrong moments: same range of motion, much lower attack F1
+    assert scores["rom_ratio"] == pytest.approx(1.0)
+    assert scores["bowing_f1"] < 0.8 and scores["l1"] > 0
+
+
 def test_mean_pose_is_the_training_mean_every_frame():
     pose = tiny_motion(1, seed=0)[0]
     model = posed_model(root=(0.1, 0.2, 0.3))
@@ -80,7 +97,7 @@ def test_a2b_table_rows_columns_and_the_other_piece_really_feeds_other_features(
     held = [take("h-1", "held", 60, 1), take("h-2", "held", 40, 2)]
     other = take("o-1", "other", 25, 3)
     rows, predictions = ev.a2b_rows(model, held, other)
-    assert list(rows) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW]
+    assert list(rows) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW, ev.TIME_SHIFT_ROW]
     assert set(predictions) == {"h-1", "h-2"}
     # per take: own features, then the other piece's features tiled to the take's length
     assert len(model.fed) == 4
@@ -164,7 +181,8 @@ def test_evaluate_command_writes_tables_and_plot(tiny_eval, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "A2B on gamma" in printed and ev.OTHER_AUDIO_ROW in printed
     document = json.loads((out / "a2b.json").read_text())
-    assert list(document["rows"]) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW]
+    assert list(document["rows"]) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, ev.OTHER_AUDIO_ROW,
+                                      ev.TIME_SHIFT_ROW]
     assert document["meta"]["piece"] == "gamma" and document["meta"]["other_piece"] != "gamma"
     assert (out / "a2b.md").read_text().startswith("| method | L1 (m) |")
     assert iio.imread(out / "right_wrist.png").shape[:2] == (750, 1000)

@@ -3,7 +3,10 @@
 - :func:`a2b_rows`: the A2B table. Rows: A2B on the piece's audio; the *mean pose* (the
   training data's mean pose, every frame: what a model that ignores the audio would do at
   best in L1); A2B fed *another piece's features* (cut or tiled to the length: if the motion
-  follows the audio, this row is clearly worse than A2B). Columns: :data:`A2B_COLUMNS`.
+  follows the audio, this row is clearly worse than A2B); A2B's own prediction *shifted in
+  time* (circularly, mean over :data:`TIME_SHIFTS` shifts: the same motion at the wrong
+  moments, so it keeps the bowing rate and tells how much of A2B's score comes from reversals
+  landing on the right frames). Columns: :data:`A2B_COLUMNS`.
 - :func:`refiner_rows`: ground truth, raw A2B, A2B + IK and A2B + DDPG with
   :data:`policies.compare.COLUMNS` (tracking, motion and kinematic checks).
 - :func:`plot_right_wrist`: the right wrist's x, y, z over time, prediction against ground truth.
@@ -36,6 +39,10 @@ from models.skeleton import FPS, JOINT_INDEX, RIGHT_WRIST, validate_joints
 A2B_ROW = "A2B"
 MEAN_POSE_ROW = "mean pose"
 OTHER_AUDIO_ROW = "A2B, other piece's audio"
+TIME_SHIFT_ROW = "A2B, shifted in time"
+TIME_SHIFTS = 16
+"""Circular shifts of A2B's own prediction averaged in :data:`TIME_SHIFT_ROW`: evenly spaced
+from 10 % to 90 % of the take's length."""
 GROUND_TRUTH_ROW = "ground truth"
 
 A2B_COLUMNS: tuple[tuple[str, str], ...] = (
@@ -106,6 +113,20 @@ def pick_other(candidates: Sequence[Take], piece: str) -> Take:
     return sorted(others, key=lambda t: (-len(t.features), t.name))[0]
 
 
+def time_shifted_metrics(pred: np.ndarray, gt: np.ndarray, shifts: int = TIME_SHIFTS
+                         ) -> dict[str, float]:
+    """Mean of :func:`models.metrics.evaluate_sequences` over circular time shifts of ``pred``.
+
+    ``pred``, ``gt`` (T, 15, 3); shifts evenly spaced from 10 % to 90 % of T frames (at least
+    one frame). Spikes are averaged too (the wrap-around step can add one).
+    """
+    T = len(gt)
+    offsets = sorted({max(1, int(round(T * f))) % T or 1
+                      for f in np.linspace(0.1, 0.9, shifts)})
+    scores = [evaluate_sequences(np.roll(pred, k, axis=0), gt) for k in offsets]
+    return {key: float(np.mean([m[key] for m in scores])) for key in scores[0]}
+
+
 def _aggregate(items: Sequence[tuple[int, Mapping[str, float]]]) -> dict[str, float]:
     """Frame-weighted means over takes (sums for :data:`SUMMED_KEYS`)."""
     total = sum(T for T, _ in items)
@@ -123,7 +144,8 @@ def a2b_rows(model: A2BModel, takes: Sequence[Take], other: Take
     """The A2B table over ``takes`` of one piece -> (rows keyed by metric, A2B predictions).
 
     Rows :data:`A2B_ROW`, :data:`MEAN_POSE_ROW`, :data:`OTHER_AUDIO_ROW` (A2B fed ``other``'s
-    features, cut/tiled to each take's length); values keyed as in
+    features, cut/tiled to each take's length), :data:`TIME_SHIFT_ROW` (see
+    :func:`time_shifted_metrics`); values keyed as in
     :func:`models.metrics.evaluate_sequences`. Predictions: take name -> (T, 15, 3).
     """
     if not takes:
@@ -131,7 +153,7 @@ def a2b_rows(model: A2BModel, takes: Sequence[Take], other: Take
     if any(t.piece == other.piece for t in takes):
         raise DatasetError(f"the 'other piece' {other.piece!r} is the evaluated piece")
     per_row: dict[str, list[tuple[int, dict[str, float]]]] = {
-        A2B_ROW: [], MEAN_POSE_ROW: [], OTHER_AUDIO_ROW: []}
+        A2B_ROW: [], MEAN_POSE_ROW: [], OTHER_AUDIO_ROW: [], TIME_SHIFT_ROW: []}
     predictions = {}
     for take in takes:
         gt = validate_joints(take.joints)
@@ -142,6 +164,7 @@ def a2b_rows(model: A2BModel, takes: Sequence[Take], other: Take
         per_row[MEAN_POSE_ROW].append((T, evaluate_sequences(mean_pose(model, T), gt)))
         swapped = model.predict(fit_length(other.features, T))
         per_row[OTHER_AUDIO_ROW].append((T, evaluate_sequences(swapped, gt)))
+        per_row[TIME_SHIFT_ROW].append((T, time_shifted_metrics(pred, gt)))
     return {row: _aggregate(items) for row, items in per_row.items()}, predictions
 
 
@@ -319,7 +342,8 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
 
 
 __all__ = [
-    "A2B_COLUMNS", "A2B_ROW", "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW", "Take",
+    "A2B_COLUMNS", "A2B_ROW", "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW",
+    "TIME_SHIFT_ROW", "TIME_SHIFTS", "Take", "time_shifted_metrics",
     "a2b_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
     "mean_pose", "pick_other", "plot_right_wrist", "refiner_rows", "write_table",
 ]
