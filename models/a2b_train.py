@@ -11,7 +11,7 @@ at least ``MIN_BATCHES_PER_EPOCH`` batches); the validation loss over whole vali
 sequences decides early stopping, and the best epoch's weights are kept.
 
 The loss is the masked MSE on PCA coefficients plus ``wrist_velocity_weight`` times a
-direction-free velocity term on the right wrist (:class:`WristVelocityTerm`). With the MSE
+direction-free velocity term on the right wrist and elbow (:class:`WristVelocityTerm`). With the MSE
 alone the network cannot tell a down-bow from an up-bow, hedges between them, and the bow
 hand barely moves (the seed's "relatively fixed" right hand): on the held-out recording its
 bowing-attack F1 was no better than that of A2B fed another piece's audio. The velocity term
@@ -411,7 +411,7 @@ class WristVelocityTerm:
         return values.unfold(1, window, stride)
 
     def count(self, mask: torch.Tensor) -> float:
-        """Velocity samples (frames x 3 axes, overlaps counted) the mask (B, S) leaves."""
+        """Velocity samples (frames x C coordinates, overlaps counted) the mask (B, S) leaves."""
         if mask.shape[1] < 2:
             return 0.0
         keep = mask[:, 1:] * mask[:, :-1]
