@@ -471,16 +471,11 @@ def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y
     return total
 
 
-def evaluate_loss(net: torch.nn.Module, data: Sequence[_Aligned],
-                  velocity: WristVelocityTerm | None = None) -> tuple[float, float]:
-    """(masked MSE, wrist velocity term) over whole sequences (eval mode, zero start state).
-
-    Both are weighted by frames; the velocity term is 0 without ``velocity``. The training
-    loss's counterpart is ``mse + velocity.weight * term``.
-    """
+def _prediction_losses(predictions: Sequence[np.ndarray], data: Sequence[_Aligned],
+                       velocity: WristVelocityTerm | None) -> tuple[float, float]:
+    """(masked MSE, velocity term) of (S, K) predictions of ``data``, weighted by frames."""
     err, count, v_err, v_count = 0.0, 0.0, 0.0, 0.0
-    for d in data:
-        pred = run_chunked(net, torch.from_numpy(d.inputs)[None])[0].numpy()
+    for pred, d in zip(predictions, data):
         w = d.mask[:, None]
         err += float(((pred - d.targets) ** 2 * w).sum(dtype=np.float64))
         count += float(w.sum()) * d.targets.shape[1]
@@ -493,21 +488,22 @@ def evaluate_loss(net: torch.nn.Module, data: Sequence[_Aligned],
     return err / max(count, 1.0), v_err / max(v_count, 1.0)
 
 
+def evaluate_loss(net: torch.nn.Module, data: Sequence[_Aligned],
+                  velocity: WristVelocityTerm | None = None) -> tuple[float, float]:
+    """(masked MSE, wrist velocity term) over whole sequences (eval mode, zero start state).
+
+    Both are weighted by frames; the velocity term is 0 without ``velocity``. The training
+    loss's counterpart is ``mse + velocity.weight * term``.
+    """
+    predictions = [run_chunked(net, torch.from_numpy(d.inputs)[None])[0].numpy() for d in data]
+    return _prediction_losses(predictions, data, velocity)
+
+
 def _baseline_loss(data: Sequence[_Aligned], velocity: WristVelocityTerm | None = None
                    ) -> float:
     """Validation loss of always predicting the mean pose (all coefficients 0)."""
-    err = sum(float((d.targets ** 2 * d.mask[:, None]).sum(dtype=np.float64)) for d in data)
-    count = sum(float(d.mask.sum()) * d.targets.shape[1] for d in data)
-    loss = err / max(count, 1.0)
-    if velocity is not None:
-        v_err = v_count = 0.0
-        for d in data:
-            target = torch.from_numpy(d.targets)[None]
-            mask = torch.from_numpy(d.mask)[None]
-            v_err += float(velocity.error(torch.zeros_like(target), target, mask))
-            v_count += velocity.count(mask)
-        loss += velocity.weight * v_err / max(v_count, 1.0)
-    return loss
+    mse, term = _prediction_losses([np.zeros_like(d.targets) for d in data], data, velocity)
+    return mse + (velocity.weight * term if velocity is not None else 0.0)
 
 
 @contextmanager
