@@ -89,6 +89,82 @@ def test_bach_violin_recordings_keep_their_audio_and_credit_the_players(
     assert "CC BY 3.0" in credits and "John Garner" in credits and "MinJi Kim" in credits
 
 
+def test_tempo_plays_scores_faster(tmp_path: Path) -> None:
+    out = tmp_path / "fast"
+    assert _synth("--builtin", "three_notes", "--tempo", "2", "-o", str(out)) == 0
+    (entry,) = load_dataset(out)
+    assert entry.name == "three_notes_performer-0_tempo2" and entry.piece == "three_notes"
+    motion = entry.load_motion()
+    # Half a second each now: G, A and D strings at 0.25 s, 0.75 s and 1.25 s.
+    assert list(motion.annotations["string"][[7, 22, 37]]) == [0, 2, 1]
+    assert motion.annotations["sounding"][:45].all()
+    assert not motion.annotations["sounding"][50:].any()
+
+
+def test_tempo_time_stretches_a_recording(tmp_path: Path, bach_dir: Path) -> None:
+    import librosa
+
+    from models.datasets import load_bach_violin
+
+    out = tmp_path / "slow"
+    assert _synth("--bach-violin", str(bach_dir), "--tempo", "0.5", "--max-seconds", "8",
+                  "-o", str(out)) == 0
+    entries = {e.name: e for e in load_dataset(out)}
+    name = "john-garner_bwv1002_mov6"
+    entry = entries[f"{name}_tempo0.5"]
+    assert entry.piece == "bwv1002_mov6" and entry.seconds == pytest.approx(8.0)
+    stretched = entry.load_audio()
+    # The first 8 s of the stretched take are the recording's first 4 s, twice as slow:
+    # its loudness envelope, read at half speed, follows the original's.
+    recording = next(r for r in load_bach_violin(bach_dir) if r.name == name)
+    original, _ = librosa.load(recording.audio_path, sr=SAMPLE_RATE, mono=True, duration=4.0)
+    env_orig = librosa.feature.rms(y=original, hop_length=HOP // 2)[0]
+    env_slow = librosa.feature.rms(y=stretched, hop_length=HOP)[0]
+    n = min(len(env_orig), len(env_slow))
+    assert np.corrcoef(env_orig[:n], env_slow[:n])[0, 1] > 0.9
+    # The performer plays the notes at their stretched times.
+    motion = entry.load_motion()
+    first = min(recording.notes).onset
+    sounding = np.flatnonzero(motion.annotations["sounding"])
+    assert abs(sounding[0] / 30.0 - 2 * first) < 0.1
+    credits = (out / "ATTRIBUTION.txt").read_text()
+    assert f"{name}_tempo0.5.flac" in credits and "time-stretched to 0.5 times" in credits
+
+
+def test_transpose_plays_higher_on_the_right_strings(tmp_path: Path) -> None:
+    plain, high = tmp_path / "plain", tmp_path / "high"
+    assert _synth("--builtin", "three_notes", "-o", str(plain)) == 0
+    assert _synth("--builtin", "three_notes", "--transpose", "2", "-o", str(high)) == 0
+    (a,), (b,) = load_dataset(plain), load_dataset(high)
+    assert b.name == "three_notes_performer-0_transpose+2" and b.piece == "three_notes"
+    frames = [15, 45, 75]
+    pitch_a = a.load_motion().annotations["pitch"][frames].astype(int)
+    pitch_b = b.load_motion().annotations["pitch"][frames].astype(int)
+    np.testing.assert_array_equal(pitch_b, pitch_a + 2)
+    # A3, B4, E4: still the G, A and D strings.
+    assert list(b.load_motion().annotations["string"][frames]) == [0, 2, 1]
+
+
+def test_transpose_pitch_shifts_a_recording(tmp_path: Path, bach_dir: Path) -> None:
+    import librosa
+
+    plain, high = tmp_path / "plain", tmp_path / "high"
+    for out, extra in ((plain, ()), (high, ("--transpose", "3"))):
+        assert _synth("--bach-violin", str(bach_dir), "--max-seconds", "6", *extra,
+                      "-o", str(out)) == 0
+    name = "john-garner_bwv1002_mov6"
+    a = {e.name: e for e in load_dataset(plain)}[name].load_audio()
+    b = {e.name: e for e in load_dataset(high)}[f"{name}_transpose+3"].load_audio()
+    assert a.shape == b.shape                  # tempo kept
+    chroma_a = librosa.feature.chroma_stft(y=a, sr=SAMPLE_RATE).mean(axis=1)
+    chroma_b = librosa.feature.chroma_stft(y=b, sr=SAMPLE_RATE).mean(axis=1)
+    # The pitch-class profile moved up by three semitones, and by no other amount.
+    best = max(range(12), key=lambda k: np.corrcoef(np.roll(chroma_a, k), chroma_b)[0, 1])
+    assert best == 3
+    credits = (high / "ATTRIBUTION.txt").read_text()
+    assert f"{name}_transpose+3.flac" in credits and "pitch-shifted +3 semitones" in credits
+
+
 @pytest.mark.parametrize("argv, message", [
     ([], "nothing to synthesize"),
     (["--builtin", "no_such_piece"], "no built-in excerpt"),
@@ -97,6 +173,9 @@ def test_bach_violin_recordings_keep_their_audio_and_credit_the_players(
     (["--builtin", "three_notes", "--violinists", "0"], "--violinists"),
     (["--builtin", "three_notes", "--max-seconds", "-1"], "--max-seconds"),
     (["--builtin", "three_notes", "--builtin", "three_notes"], "given twice"),
+    (["--builtin", "three_notes", "--tempo", "3"], "--tempo"),
+    (["--builtin", "three_notes", "--tempo", "nan"], "--tempo"),
+    (["--builtin", "three_notes", "--transpose", "-1"], "outside the violin"),
 ])
 def test_bad_inputs_exit_non_zero_with_one_line(tmp_path: Path, capsys, argv, message) -> None:
     out = tmp_path / "out"

@@ -5,6 +5,15 @@ and gets the performer's motion for its aligned notes; MusicXML scores and built
 are played by ``--violinists`` different performers, each with its own style and synthesized
 audio. Every pair is ``OUT/<name>.npz`` (joints, fps, joint_names and the per-frame
 annotations) beside ``OUT/<name>.flac`` or ``.wav``, listed in ``OUT/index.json``.
+
+Two options make more training data from the same music: ``--tempo R`` plays everything R
+times as fast (a recording's audio is time-stretched by a phase vocoder,
+``librosa.effects.time_stretch``, pitch kept, and its aligned note times are divided by R, so
+the performer bows the stretched notes exactly; scores are played at R times their tempo), and
+``--transpose N`` plays everything N semitones higher (a recording's audio through
+``librosa.effects.pitch_shift``, tempo kept; every note's pitch + N, so strings and left hand
+follow). Names get a ``_tempo<R>`` / ``_transpose<N>`` suffix; the piece stays the same, so a
+held-out piece stays held out in all its versions.
 """
 
 from __future__ import annotations
@@ -17,6 +26,8 @@ HELP = "make a dataset folder of (audio, performer motion) pairs from recordings
 ATTRIBUTION_FILE = "ATTRIBUTION.txt"
 BACH_SOURCE = "bach-violin"
 SYNTH_SOURCE = "synth"
+MIN_TEMPO, MAX_TEMPO = 0.5, 2.0
+"""Range of ``--tempo``: outside it the phase vocoder's artefacts dominate the recording."""
 STYLE_SEED_SALT = 1_000_003
 """Mixed into the seeds of violinist styles so ``--seed`` k and k + 1 share no violinist."""
 
@@ -38,6 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed of the performers' styles, motion and synthesis")
     parser.add_argument("--max-seconds", type=float, default=None, metavar="S",
                         help="cut every piece to its first S seconds")
+    parser.add_argument("--tempo", type=float, default=1.0, metavar="R",
+                        help="play everything R times as fast (recordings are time-stretched, "
+                             "pitch kept; 0.5-2, default 1)")
+    parser.add_argument("--transpose", type=int, default=0, metavar="N",
+                        help="play everything N semitones higher (recordings are "
+                             "pitch-shifted, tempo kept; every note must stay on the violin)")
     parser.add_argument("--same-body", action="store_true",
                         help="every violinist plays on the shipped body (styles still differ); "
                              "the A2B training data uses this, since the pipeline puts A2B's "
@@ -64,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     write_index(out, entries)
     if recordings:
-        _write_attribution(out, recordings, args.max_seconds)
+        _write_attribution(out, recordings, args.max_seconds, args.tempo, args.transpose)
     seconds = sum(e.seconds for e in entries)
     print(f"wrote {len(entries)} pairs ({seconds:.1f} s of audio) to {out}")
     return 0
@@ -74,10 +91,11 @@ class _Job:
     """One (piece, violinist) pair to write: its notes, audio source and performer."""
 
     def __init__(self, name: str, piece: str, violinist: str, notes, style, seed: int,
-                 recording=None) -> None:
+                 recording=None, tempo: float = 1.0, transpose: int = 0) -> None:
         self.name, self.piece, self.violinist = name, piece, violinist
-        self.notes, self.style, self.seed = notes, style, seed
-        self.recording = recording
+        self.notes = _transpose_notes(_scale_notes(notes, tempo), transpose, name)
+        self.style, self.seed = style, seed
+        self.recording, self.tempo, self.transpose = recording, tempo, transpose
 
     def write(self, out: Path, max_seconds: float | None):
         """Make the audio and the motion, write both; return the DatasetEntry."""
@@ -89,8 +107,12 @@ class _Job:
         notes = _cut_notes(self.notes, max_seconds, self.name)
         if self.recording is not None:
             audio = load_audio(self.recording.audio_path)
-            end = self.recording.end if max_seconds is None else min(self.recording.end,
-                                                                       max_seconds)
+            end = self.recording.end / self.tempo
+            end = end if max_seconds is None else min(end, max_seconds)
+            if self.tempo != 1.0:
+                audio = _time_stretch(audio, self.tempo, end)
+            if self.transpose:
+                audio = _pitch_shift(audio, self.transpose)
             if end < len(audio) / SAMPLE_RATE:
                 audio = audio[:int(round(end * SAMPLE_RATE))]
             audio_name = f"{self.name}.flac"
@@ -128,6 +150,8 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
         raise _error(f"--seed must be >= 0, got {args.seed}")
     if args.max_seconds is not None and not args.max_seconds > 0:
         raise _error(f"--max-seconds must be positive, got {args.max_seconds}")
+    if not (MIN_TEMPO <= args.tempo <= MAX_TEMPO):
+        raise _error(f"--tempo must be in [{MIN_TEMPO:g}, {MAX_TEMPO:g}], got {args.tempo:g}")
     if args.bach_violin is None and not args.score and not args.builtin:
         raise _error("nothing to synthesize: give --bach-violin DIR, --score FILE or "
                      "--builtin NAME")
@@ -136,14 +160,15 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
         style = random_style(seed)
         return replace(style, body=None) if args.same_body else style
 
+    suffix = _version_suffix(args.tempo, args.transpose)
     jobs: list[_Job] = []
     if args.bach_violin is not None:
         for rec in load_bach_violin(args.bach_violin):
             person = rec.collection
             style = styled(_mix(args.seed, zlib.crc32(person.encode("utf-8"))))
-            jobs.append(_Job(rec.name, rec.piece, person, rec.notes, style,
+            jobs.append(_Job(rec.name + suffix, rec.piece, person, rec.notes, style,
                              seed=_mix(args.seed, zlib.crc32(rec.name.encode("utf-8"))),
-                             recording=rec))
+                             recording=rec, tempo=args.tempo, transpose=args.transpose))
     pieces: list[tuple[str, list]] = []
     for path in args.score:
         if not path.is_file():
@@ -160,8 +185,9 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
     for k in range(args.violinists):
         style = styled(_mix(args.seed, STYLE_SEED_SALT + k))
         for piece, notes in pieces:
-            jobs.append(_Job(f"{piece}_performer-{k}", piece, f"performer-{k}", notes, style,
-                             seed=_mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8")))))
+            jobs.append(_Job(f"{piece}_performer-{k}{suffix}", piece, f"performer-{k}", notes,
+                             style, seed=_mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8"))),
+                             tempo=args.tempo, transpose=args.transpose))
     return jobs
 
 
@@ -170,6 +196,65 @@ def _mix(*values: int) -> int:
     import numpy as np
 
     return int(np.random.SeedSequence([int(v) for v in values]).generate_state(1)[0] >> 1)
+
+
+def _version_suffix(tempo: float, transpose: int) -> str:
+    """The name suffix of a pair played at ``tempo``, ``transpose`` semitones up: empty for
+    the original, else ``_tempo<R>`` and/or ``_transpose<N>``."""
+    suffix = "" if tempo == 1.0 else f"_tempo{tempo:g}"
+    return suffix + (f"_transpose{transpose:+d}" if transpose else "")
+
+
+def _transpose_notes(notes, semitones: int, name: str):
+    """Notes ``semitones`` higher; a one-line error when one leaves the violin's range."""
+    from dataclasses import replace
+
+    from models.notes import VIOLIN_HIGHEST, VIOLIN_LOWEST
+
+    if not semitones:
+        return notes
+    out = [replace(n, pitch=n.pitch + semitones) for n in notes]
+    low, high = min(n.pitch for n in out), max(n.pitch for n in out)
+    if low < VIOLIN_LOWEST or high > VIOLIN_HIGHEST:
+        raise _error(f"{name}: --transpose {semitones:+d} takes notes to MIDI {low}-{high}, "
+                     f"outside the violin's {VIOLIN_LOWEST}-{VIOLIN_HIGHEST}")
+    return out
+
+
+def _pitch_shift(audio, semitones: int):
+    """``audio`` (n,) ``semitones`` higher, same length and tempo."""
+    import librosa
+    import numpy as np
+
+    from models.features import SAMPLE_RATE
+
+    shifted = librosa.effects.pitch_shift(np.ascontiguousarray(audio, np.float32),
+                                          sr=SAMPLE_RATE, n_steps=semitones)
+    return np.asarray(shifted, np.float32)
+
+
+def _scale_notes(notes, tempo: float):
+    """Notes played ``tempo`` times as fast: onsets and offsets divided by ``tempo``."""
+    from dataclasses import replace
+
+    if tempo == 1.0:
+        return list(notes)
+    return [replace(n, onset=n.onset / tempo, offset=n.offset / tempo) for n in notes]
+
+
+def _time_stretch(audio, tempo: float, seconds: float):
+    """``audio`` (n,) played ``tempo`` times as fast, pitch kept (phase vocoder); only the
+    first ``seconds`` (of the stretched clock) are computed, plus a little margin."""
+    import librosa
+    import numpy as np
+
+    from models.features import SAMPLE_RATE
+
+    if np.isfinite(seconds):
+        keep = int(round((seconds * tempo + 1.0) * SAMPLE_RATE))
+        audio = audio[:keep]
+    stretched = librosa.effects.time_stretch(np.ascontiguousarray(audio, np.float32), rate=tempo)
+    return np.asarray(stretched, np.float32)
 
 
 def _cut_notes(notes, max_seconds: float | None, name: str):
@@ -226,7 +311,8 @@ def _write_flac(path: Path, audio, sample_rate: int) -> None:
         raise _error(f"cannot write {path}: {exc}") from None
 
 
-def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None:
+def _write_attribution(out: Path, recordings, max_seconds: float | None,
+                       tempo: float = 1.0, transpose: int = 0) -> None:
     """``ATTRIBUTION.txt``: who played each recording and under which licence."""
     from models.io import atomic_path
 
@@ -237,6 +323,8 @@ def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None
         "https://creativecommons.org/licenses/by/3.0/",
         "",
         "Changes: decoded to mono 44.1 kHz and re-encoded as 16-bit FLAC"
+        + (f", time-stretched to {tempo:g} times the tempo (pitch kept)" if tempo != 1.0 else "")
+        + (f", pitch-shifted {transpose:+d} semitones (tempo kept)" if transpose else "")
         + (f", cut to the first {max_seconds:g} s" if max_seconds is not None else "")
         + "; the motion (.npz) is synthesized by the project's score-informed performer from "
         "the dataset's note alignments and is not a recording of the performer.",
@@ -244,7 +332,8 @@ def _write_attribution(out: Path, recordings, max_seconds: float | None) -> None
     ]
     for rec in recordings:
         movement = f", {rec.movement}" if rec.movement else ""
-        lines.append(f"{rec.name}.flac: J. S. Bach, {rec.work}{movement}; performed by "
+        file_name = f"{rec.name}{_version_suffix(tempo, transpose)}.flac"
+        lines.append(f"{file_name}: J. S. Bach, {rec.work}{movement}; performed by "
                      f"{rec.violinist}; CC BY 3.0")
     path = out / ATTRIBUTION_FILE
     try:
