@@ -94,8 +94,14 @@ class A2BNet(nn.Module):
 
     def forward(self, x: torch.Tensor, state: LSTMState | None = None
                 ) -> tuple[torch.Tensor, LSTMState]:
+        hidden, state = self.encode(x, state)
+        return self.decoder(hidden), state
+
+    def encode(self, x: torch.Tensor, state: LSTMState | None = None
+               ) -> tuple[torch.Tensor, LSTMState]:
+        """The LSTM's outputs after dropout, (B, T, hidden), and the final (h, c) state."""
         hidden, state = self.lstm(x, state)
-        return self.decoder(self.dropout(hidden)), state
+        return self.dropout(hidden), state
 
 
 @dataclass(frozen=True, eq=False)

@@ -59,6 +59,8 @@ class TrainingSequence:
     joints: np.ndarray
     piece: str
     name: str
+    bow_changes: np.ndarray | None = None
+    """(T,) 1.0 on the frames where the performer changes bow, else 0 (None: unknown)."""
 
     def __post_init__(self) -> None:
         try:
@@ -69,6 +71,12 @@ class TrainingSequence:
         if len(feats) != len(joints):
             raise DatasetError(f"sequence {self.name!r}: {len(feats)} feature frames but "
                                f"{len(joints)} skeleton frames")
+        if self.bow_changes is not None:
+            changes = np.asarray(self.bow_changes, dtype=np.float32)
+            if changes.shape != (len(feats),):
+                raise DatasetError(f"sequence {self.name!r}: bow_changes must be "
+                                   f"({len(feats)},), got {changes.shape}")
+            object.__setattr__(self, "bow_changes", changes)
         if not str(self.piece):
             raise DatasetError(f"sequence {self.name!r} has no piece name")
         object.__setattr__(self, "features", feats)
@@ -103,6 +111,8 @@ class TrainConfig:
     wrist_velocity_window: int = 10
     wrist_velocity_sign: str = "window"
     wrist_velocity_with_elbow: bool = True
+    bow_change_weight: float = 0.0
+    bow_change_spread: int = 1
 
     def __post_init__(self) -> None:
         for name in ("batch_size", "max_epochs", "patience"):
@@ -122,6 +132,12 @@ class TrainConfig:
         if self.wrist_velocity_window < 2:
             raise ValueError("TrainConfig.wrist_velocity_window must be >= 2 frames, got "
                              f"{self.wrist_velocity_window}")
+        if not math.isfinite(self.bow_change_weight) or self.bow_change_weight < 0:
+            raise ValueError("TrainConfig.bow_change_weight must be >= 0, got "
+                             f"{self.bow_change_weight}")
+        if self.bow_change_spread < 0:
+            raise ValueError("TrainConfig.bow_change_spread must be >= 0 frames, got "
+                             f"{self.bow_change_spread}")
         if self.wrist_velocity_sign not in WRIST_VELOCITY_SIGNS:
             raise ValueError(f"TrainConfig.wrist_velocity_sign must be one of "
                              f"{WRIST_VELOCITY_SIGNS}, got {self.wrist_velocity_sign!r}")
@@ -254,11 +270,24 @@ def sequences_from_folder(folder: str | os.PathLike, *, cache_dir: str | os.Path
         if abs(motion.fps - FPS) > 1e-6:
             raise DatasetError(f"{entry.name}: motion is at {motion.fps} fps, A2B needs {FPS:g}")
         n = min(len(feats), len(motion))
+        direction = motion.annotations.get("bow_direction")
+        changes = bow_change_frames(direction[:n]) if direction is not None else None
         sequences.append(TrainingSequence(features=feats[:n], joints=motion.joints[:n],
-                                          piece=str(entry.piece), name=str(entry.name)))
+                                          piece=str(entry.piece), name=str(entry.name),
+                                          bow_changes=changes))
     if not sequences:
         raise DatasetError(f"{folder} holds no dataset entries")
     return sequences
+
+
+def bow_change_frames(direction: np.ndarray) -> np.ndarray:
+    """Per-frame bow direction (T,) of +1 / -1 / 0 (not bowing) -> (T,) float32, 1.0 where a
+    stroke starts: the direction flips, or bowing starts after a rest."""
+    d = np.asarray(direction).astype(np.int64).reshape(-1)
+    out = np.zeros(len(d), np.float32)
+    if len(d) > 1:
+        out[1:] = ((d[1:] != 0) & (d[1:] != d[:-1])).astype(np.float32)
+    return out
 
 
 def sequences_from_kao_su(train: Mapping[str, np.ndarray], *,
@@ -321,32 +350,53 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
 
 @dataclass(frozen=True)
 class _Aligned:
-    """One sequence as T + d aligned steps: inputs (S, F), targets (S, K), mask (S,)."""
+    """One sequence as T + d aligned steps: inputs (S, F), targets (S, K), mask (S,); and
+    bow-change labels (S,) with their own mask (S,) (all 0 when the sequence has none)."""
 
     inputs: np.ndarray
     targets: np.ndarray
     mask: np.ndarray
+    changes: np.ndarray
+    changes_mask: np.ndarray
+
+
+def _spread(labels: np.ndarray, frames: int) -> np.ndarray:
+    """Each 1 of ``labels`` (T,) widened to ``±frames`` frames."""
+    out = labels.copy()
+    for k in range(1, frames + 1):
+        out[k:] = np.maximum(out[k:], labels[:-k])
+        out[:-k] = np.maximum(out[:-k], labels[k:])
+    return out
 
 
 def _align(seq: TrainingSequence, stats: FeatureStats, normalizer: Normalizer, pca: PCA,
-           delay: int) -> _Aligned:
+           delay: int, spread: int = 1) -> _Aligned:
     inputs = pad_end(stats.apply(seq.features), delay)
     coeffs = pca.transform(normalizer.transform(seq.joints))
     targets = np.concatenate([np.zeros((delay, coeffs.shape[1]), np.float32), coeffs])
     mask = np.ones(len(inputs), np.float32)
     mask[:delay] = 0.0
-    return _Aligned(inputs=inputs.astype(np.float32), targets=targets, mask=mask)
+    changes = np.zeros(len(inputs), np.float32)
+    changes_mask = np.zeros(len(inputs), np.float32)
+    if seq.bow_changes is not None:
+        changes[delay:] = _spread(seq.bow_changes, spread)
+        changes_mask[delay:] = 1.0
+    return _Aligned(inputs=inputs.astype(np.float32), targets=targets, mask=mask,
+                    changes=changes, changes_mask=changes_mask)
 
 
 def _draw_batch(data: Sequence[_Aligned], rng: np.random.Generator, batch: int, steps: int
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``batch`` random crops of ``steps`` steps (sequence chosen by length) -> x, y, mask."""
+                ) -> tuple[torch.Tensor, ...]:
+    """``batch`` random crops of ``steps`` steps (sequence chosen by length) -> x, y, mask,
+    bow-change labels, their mask."""
     lengths = np.array([len(d.mask) for d in data], dtype=np.float64)
     which = rng.choice(len(data), size=batch, p=lengths / lengths.sum())
     f, k = data[0].inputs.shape[1], data[0].targets.shape[1]
     x = np.zeros((batch, steps, f), np.float32)
     y = np.zeros((batch, steps, k), np.float32)
     m = np.zeros((batch, steps), np.float32)
+    c = np.zeros((batch, steps), np.float32)
+    cm = np.zeros((batch, steps), np.float32)
     for row, i in enumerate(which):
         d = data[i]
         start = int(rng.integers(0, max(len(d.mask) - steps, 0) + 1))
@@ -354,7 +404,9 @@ def _draw_batch(data: Sequence[_Aligned], rng: np.random.Generator, batch: int, 
         x[row, :n] = d.inputs[start:start + n]
         y[row, :n] = d.targets[start:start + n]
         m[row, :n] = d.mask[start:start + n]
-    return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(m)
+        c[row, :n] = d.changes[start:start + n]
+        cm[row, :n] = d.changes_mask[start:start + n]
+    return tuple(torch.from_numpy(a) for a in (x, y, m, c, cm))
 
 
 @dataclass(frozen=True)
@@ -438,14 +490,35 @@ class WristVelocityTerm:
         return (power - 2.0 * agree).sum() / self.scale
 
 
+@dataclass
+class BowChangeHead:
+    """A training-only linear read-out of the LSTM's outputs: does a stroke start at the
+    frame being predicted? Its masked binary cross-entropy, times ``weight``, joins the loss,
+    so the hidden state has to carry where the bow changes; the shipped network has no head."""
+
+    layer: torch.nn.Linear
+    weight: float
+
+    def error(self, hidden: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
+              ) -> torch.Tensor:
+        """Summed BCE over the frames ``mask`` (B, S) keeps; ``hidden`` (B, S, H)."""
+        logits = self.layer(hidden)[..., 0]
+        bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels,
+                                                                   reduction="none")
+        return (bce * mask).sum()
+
+
 def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
                mask: torch.Tensor, tbptt: int, max_grad_norm: float,
-               velocity: WristVelocityTerm | None = None) -> float:
+               velocity: WristVelocityTerm | None = None, head: BowChangeHead | None = None,
+               changes: torch.Tensor | None = None, changes_mask: torch.Tensor | None = None
+               ) -> float:
     """One optimiser step on a batch (B, S, ...) with truncated BPTT every ``tbptt`` steps.
 
     The loss is the masked MSE over the whole batch, plus ``velocity.weight`` times the
-    :class:`WristVelocityTerm` (per velocity sample) when given; the state is detached between
-    windows. Returns the loss.
+    :class:`WristVelocityTerm` (per velocity sample) when given, plus ``head.weight`` times
+    the :class:`BowChangeHead`'s mean BCE on ``changes`` (B, S) where ``changes_mask`` is 1;
+    the state is detached between windows. Returns the loss.
     """
     net.train()
     optimizer.zero_grad(set_to_none=True)
@@ -455,18 +528,24 @@ def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y
     slices = [slice(start, start + tbptt) for start in range(0, x.shape[1], tbptt)]
     velocity_count = (sum(velocity.count(mask[:, sl]) for sl in slices)
                       if velocity is not None else 0.0)
+    change_count = float(changes_mask.sum()) if head is not None else 0.0
     state = None
     total = 0.0
     for sl in slices:
-        pred, state = net(x[:, sl], state)
+        hidden, state = net.encode(x[:, sl], state)
+        pred = net.decoder(hidden)
         loss = masked_squared_error(pred, y[:, sl], mask[:, sl]) / count
         if velocity_count > 0.0:
             loss = loss + velocity.weight * velocity.error(pred, y[:, sl], mask[:, sl]) / (
                 velocity_count)
+        if change_count > 0.0:
+            loss = loss + head.weight * head.error(hidden, changes[:, sl],
+                                                   changes_mask[:, sl]) / change_count
         loss.backward()
         total += float(loss.detach())
         state = (state[0].detach(), state[1].detach())
-    torch.nn.utils.clip_grad_norm_(net.parameters(), max_grad_norm)
+    torch.nn.utils.clip_grad_norm_([q for group in optimizer.param_groups for q in group["params"]],
+                                   max_grad_norm)
     optimizer.step()
     return total
 
@@ -555,17 +634,27 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
     shared = {s.piece for s in train} & {s.piece for s in val}
     if shared:
         raise DatasetError(f"pieces in both training and validation (leak): {sorted(shared)}")
+    if config.bow_change_weight > 0 and all(s.bow_changes is None for s in train):
+        raise DatasetError("the bow-change head needs training motion with the performer's "
+                           "bow_direction annotation; no training sequence has it")
     from tqdm import tqdm
 
     with _deterministic(config.seed):
         stats, normalizer, pca, root = fit_statistics(train, config)
         net_config = replace(config.net, n_pca=pca.n_components)
         delay = net_config.delay
-        train_data = [_align(s, stats, normalizer, pca, delay) for s in train]
-        val_data = [_align(s, stats, normalizer, pca, delay) for s in val]
+        spread = config.bow_change_spread
+        train_data = [_align(s, stats, normalizer, pca, delay, spread) for s in train]
+        val_data = [_align(s, stats, normalizer, pca, delay, spread) for s in val]
 
         net = A2BNet(net_config)
-        optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+        parameters = list(net.parameters())
+        head = None
+        if config.bow_change_weight > 0.0:
+            head = BowChangeHead(layer=torch.nn.Linear(net_config.hidden, 1),
+                                 weight=config.bow_change_weight)
+            parameters += list(head.layer.parameters())
+        optimizer = torch.optim.Adam(parameters, lr=config.learning_rate)
         rng = np.random.default_rng(config.seed)
         steps = config.crop_steps
         total_steps = sum(len(d.mask) for d in train_data)
@@ -586,9 +675,9 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
             t0 = time.perf_counter()
             losses, weights = [], []
             for _ in range(batches):
-                x, y, m = _draw_batch(train_data, rng, config.batch_size, steps)
+                x, y, m, c, cm = _draw_batch(train_data, rng, config.batch_size, steps)
                 loss = train_step(net, optimizer, x, y, m, net_config.tbptt, config.max_grad_norm,
-                                  velocity)
+                                  velocity, head, c, cm)
                 if not math.isnan(loss):
                     losses.append(loss)
                     weights.append(float(m.sum()))

@@ -25,9 +25,11 @@ from models.a2b import (
     save_checkpoint,
 )
 from models.a2b_train import (
+    BowChangeHead,
     TrainConfig,
     TrainingSequence,
     WristVelocityTerm,
+    bow_change_frames,
     masked_mse,
     sequences_from_folder,
     sequences_from_kao_su,
@@ -416,6 +418,35 @@ def test_training_sequence_validates():
         TrainingSequence(np.zeros((4, 28)), np.zeros((4, 15, 3)), "", "a")
 
 
+def test_training_sequence_checks_its_bow_changes():
+    seq = TrainingSequence(np.zeros((4, 28)), np.zeros((4, 15, 3)), "p", "a",
+                           bow_changes=[0, 1, 0, 1])
+    assert seq.bow_changes.dtype == np.float32
+    with pytest.raises(DatasetError, match="bow_changes"):
+        TrainingSequence(np.zeros((4, 28)), np.zeros((4, 15, 3)), "p", "a", bow_changes=[0, 1])
+
+
+def test_sequences_from_folder_reads_bow_changes_from_the_annotation(tmp_path, monkeypatch):
+    import soundfile as sf
+
+    t = np.arange(int(2.0 * SAMPLE_RATE)) / SAMPLE_RATE
+    sf.write(tmp_path / "take.wav", 0.3 * np.sin(2 * np.pi * 440.0 * t), SAMPLE_RATE)
+    direction = np.zeros(60, np.int8)
+    direction[10:20], direction[20:35], direction[40:] = 1, -1, -1
+    annotated = SkeletonSequence(joints=np.zeros((60, 15, 3), np.float32),
+                                 annotations={"bow_direction": direction})
+    plain = SkeletonSequence(joints=np.zeros((60, 15, 3), np.float32))
+    entries = [types.SimpleNamespace(name=name, piece=name, audio_path=tmp_path / "take.wav",
+                                     load_motion=lambda m=motion: m)
+               for name, motion in (("annotated", annotated), ("plain", plain))]
+    fake = types.ModuleType("models.datasets")
+    fake.load_dataset = lambda folder: entries
+    monkeypatch.setitem(sys.modules, "models.datasets", fake)
+    with_changes, without = sequences_from_folder(tmp_path)
+    assert list(np.flatnonzero(with_changes.bow_changes)) == [10, 20, 40]
+    assert without.bow_changes is None
+
+
 def test_kao_su_adapter_cuts_padding_and_unflattens_row_major():
     n, t = 2, 10
     aud = np.arange(n * t * 28, dtype=np.float32).reshape(n, t, 28)
@@ -600,3 +631,64 @@ def test_velocity_term_teaches_reversals_that_plain_mse_averages_away():
         scores[weight] = bowing_attack_f1(pred, test.joints)["f1_x"]
     assert scores[30.0] > scores[0.0] + 0.1
     assert scores[30.0] > 0.6
+
+
+# --------------------------------------------------------------------------- bow-change head
+
+
+def test_bow_change_frames_mark_stroke_starts():
+    direction = np.array([0, 0, 1, 1, -1, -1, 0, 1, 1, -1])
+    # the first stroke, a flip, a stroke after a rest, a flip
+    assert list(np.flatnonzero(bow_change_frames(direction))) == [2, 4, 7, 9]
+    assert bow_change_frames(np.zeros(5)).sum() == 0
+    assert bow_change_frames(np.array([1])).tolist() == [0.0]
+
+
+def test_bow_change_head_is_a_masked_cross_entropy():
+    layer = nn.Linear(3, 1)
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()  # logit 0: p = 1/2, BCE = ln 2 whatever the label
+    head = BowChangeHead(layer=layer, weight=1.0)
+    hidden = torch.randn(2, 5, 3)
+    labels = torch.tensor([[1.0, 0, 0, 1, 0], [0, 0, 1, 1, 1]])
+    mask = torch.tensor([[1.0, 1, 1, 1, 1], [1, 1, 1, 0, 0]])
+    assert head.error(hidden, labels, mask).item() == pytest.approx(8 * np.log(2.0), rel=1e-6)
+    # a confident right answer costs about nothing, a confident wrong one a lot
+    with torch.no_grad():
+        layer.bias.fill_(20.0)
+    ones = torch.ones(1, 2)
+    assert head.error(hidden[:1, :2], ones, ones).item() < 1e-6
+    assert head.error(hidden[:1, :2], 0 * ones, ones).item() > 39.0
+
+
+def labelled_bowing_sequence(piece: str, seed: int) -> TrainingSequence:
+    """:func:`bowing_sequence` with its attack frames as the bow changes."""
+    seq = bowing_sequence(piece, seed)
+    changes = (seq.features[:, 0] > 2.0).astype(np.float32)
+    return replace(seq, bow_changes=changes)
+
+
+def test_bow_change_head_shapes_training_but_not_the_shipped_network():
+    train = [labelled_bowing_sequence(p, seed) for seed, p in enumerate("aabb")]
+    val = [labelled_bowing_sequence("v", 10)]
+    base = replace(LEARN_CONFIG, max_epochs=3, patience=3)
+    plain, _ = train_a2b(train, val, base, progress=False)
+    with_head, _ = train_a2b(train, val, replace(base, bow_change_weight=5.0), progress=False)
+    again, _ = train_a2b(train, val, replace(base, bow_change_weight=5.0), progress=False)
+    keys = set(plain.net.state_dict())
+    assert set(with_head.net.state_dict()) == keys          # no head in the saved network
+    lstm = "lstm.weight_hh_l0"
+    assert not torch.equal(plain.net.state_dict()[lstm], with_head.net.state_dict()[lstm])
+    for key in keys:                                        # and still deterministic
+        assert torch.equal(with_head.net.state_dict()[key], again.net.state_dict()[key]), key
+    unlabelled = [replace(s, bow_changes=None) for s in train]
+    with pytest.raises(DatasetError, match="bow_direction"):
+        train_a2b(unlabelled, val, replace(base, bow_change_weight=1.0), progress=False)
+
+
+def test_train_config_checks_the_bow_change_settings():
+    for bad in ({"bow_change_weight": -1.0}, {"bow_change_weight": float("inf")},
+                {"bow_change_spread": -1}):
+        with pytest.raises(ValueError, match="bow_change"):
+            TrainConfig(**bad)

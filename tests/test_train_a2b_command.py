@@ -82,6 +82,8 @@ def test_train_writes_a_loadable_checkpoint_naming_data_and_command(tiny_data, t
     assert manifest["train_config"]["wrist_velocity_weight"] == 3.0
     assert manifest["train_config"]["wrist_velocity_with_elbow"] is True
     assert len(manifest["metrics"]["history"]["val_wrist_velocity"]) == 2
+    assert manifest["train_config"]["delay"] == model.config.delay == 6
+    assert manifest["train_config"]["bow_change_weight"] == 0.0
     # the JSON beside it is the same manifest
     beside = json.loads(out.with_suffix(".json").read_text())
     assert beside["data"] == manifest["data"] and beside["command"] == manifest["command"]
@@ -104,6 +106,15 @@ def test_same_seed_same_weights(tiny_data, tmp_path, monkeypatch):
         assert np.array_equal(weights[0][key].numpy(), weights[1][key].numpy()), key
 
 
+def test_delay_option_reaches_the_model(tiny_data, tmp_path, monkeypatch):
+    out = tmp_path / "d2.pt"
+    argv = ["train", "a2b", "--data", str(tiny_data), "--exclude-piece", "gamma", "--delay", "2",
+            "--cache", str(tmp_path / "cache"), "-o", str(out), *TINY]
+    assert train(argv, monkeypatch) == 0
+    model, manifest = load_checkpoint(out)
+    assert model.config.delay == 2 and manifest["train_config"]["delay"] == 2
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--exclude-piece", "nope"], "no such piece in the data: nope"),
     (["--val-piece", "nope"], "no such piece in the data: nope"),
@@ -112,6 +123,9 @@ def test_same_seed_same_weights(tiny_data, tmp_path, monkeypatch):
     (["--wrist-velocity-weight", "-1"], "--wrist-velocity-weight must be >= 0"),
     (["--wrist-velocity-weight", "nan"], "--wrist-velocity-weight must be >= 0"),
     (["--wrist-velocity-window", "1"], "--wrist-velocity-window must be >= 2"),
+    (["--delay", "-1"], "--delay must be >= 0"),
+    (["--bow-change-weight", "-1"], "--bow-change-weight must be >= 0"),
+    (["--bow-change-weight", "1"], "bow_direction annotation"),
 ])
 def test_bad_pieces_and_options_fail_in_one_line(tiny_data, tmp_path, monkeypatch, capsys,
                                                  extra, message):

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--patience", type=int, default=train.patience,
                         help=f"epochs without a better validation loss before stopping "
                              f"(default {train.patience})")
+    parser.add_argument("--delay", type=int, default=net.delay, metavar="FRAMES",
+                        help="time delay d: the output at frame t predicts the pose at t - d "
+                             f"(default {net.delay} = {net.delay / 30 * 1000:.0f} ms)")
     parser.add_argument("--hidden", type=int, default=net.hidden,
                         help=f"LSTM hidden units (default {net.hidden})")
     parser.add_argument("--wrist-velocity-weight", type=float,
@@ -52,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=train.wrist_velocity_sign,
                         help="one sign per window, or per window and axis (default "
                              f"{train.wrist_velocity_sign})")
+    parser.add_argument("--bow-change-weight", type=float, default=train.bow_change_weight,
+                        metavar="W",
+                        help="weight of a training-only head that reads from the LSTM where "
+                             "the performer changes bow (needs the datasets' bow_direction "
+                             f"annotation; default {train.bow_change_weight:g}: off)")
     parser.add_argument("--wrist-velocity-with-elbow", action=argparse.BooleanOptionalAction,
                         default=train.wrist_velocity_with_elbow,
                         help="the velocity term also covers the right elbow, one sign for both "
@@ -155,6 +163,8 @@ def run(args: argparse.Namespace) -> int:
     for name in ("epochs", "patience", "hidden"):
         if getattr(args, name) < 1:
             raise DatasetError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.delay < 0:
+        raise DatasetError(f"--delay must be >= 0 frames, got {args.delay}")
     for folder in args.data:
         if not folder.is_dir():
             raise DatasetError(f"no dataset folder at {folder}")
@@ -177,15 +187,19 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(args.wrist_velocity_weight) or args.wrist_velocity_weight < 0:
         raise DatasetError(f"--wrist-velocity-weight must be >= 0, got "
                            f"{args.wrist_velocity_weight}")
+    if not math.isfinite(args.bow_change_weight) or args.bow_change_weight < 0:
+        raise DatasetError(f"--bow-change-weight must be >= 0, got {args.bow_change_weight}")
     if args.wrist_velocity_window < 2:
         raise DatasetError(f"--wrist-velocity-window must be >= 2, got "
                            f"{args.wrist_velocity_window}")
-    config = TrainConfig(net=A2BConfig(hidden=args.hidden), max_epochs=args.epochs,
+    config = TrainConfig(net=A2BConfig(hidden=args.hidden, delay=args.delay),
+                         max_epochs=args.epochs,
                          patience=args.patience, seed=args.seed,
                          wrist_velocity_weight=args.wrist_velocity_weight,
                          wrist_velocity_window=args.wrist_velocity_window,
                          wrist_velocity_sign=args.wrist_velocity_sign,
-                         wrist_velocity_with_elbow=args.wrist_velocity_with_elbow)
+                         wrist_velocity_with_elbow=args.wrist_velocity_with_elbow,
+                         bow_change_weight=args.bow_change_weight)
     started = time.perf_counter()
     model, history = train_a2b(train, val, config, progress=progress)
     train_s = time.perf_counter() - started
@@ -225,12 +239,13 @@ def run(args: argparse.Namespace) -> int:
         "reproduce": args.reproduce,
         "metrics": metrics,
         "seed": args.seed,
-        "train_config": {"hidden": args.hidden, "max_epochs": args.epochs,
+        "train_config": {"hidden": args.hidden, "delay": args.delay, "max_epochs": args.epochs,
                          "patience": args.patience,
                          "wrist_velocity_weight": args.wrist_velocity_weight,
                          "wrist_velocity_window": args.wrist_velocity_window,
                          "wrist_velocity_sign": args.wrist_velocity_sign,
-                         "wrist_velocity_with_elbow": args.wrist_velocity_with_elbow},
+                         "wrist_velocity_with_elbow": args.wrist_velocity_with_elbow,
+                         "bow_change_weight": args.bow_change_weight},
     }
     out = save_checkpoint(model, args.out, manifest)
     _write_json(out.with_suffix(".json"), manifest)
