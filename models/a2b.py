@@ -23,7 +23,7 @@ import os
 import pickle
 import time
 import zipfile
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -119,6 +119,9 @@ class A2BModel:
     normalizer: Normalizer
     pca: PCA
     root: np.ndarray
+    bow_change_head: nn.Module | None = None
+    """Optional Linear(hidden -> 1) trained beside the decoder to tell where a stroke starts
+    (``TrainConfig.bow_change_weight``); :meth:`predict` never uses it."""
 
     def __post_init__(self) -> None:
         root = np.asarray(self.root, dtype=np.float32).reshape(-1)
@@ -169,6 +172,20 @@ class A2BModel:
         d = self.config.delay
         return out[d:d + n].numpy()
 
+    def bow_change_probability(self, features: np.ndarray, *,
+                               chunk_frames: int = INFERENCE_CHUNK_FRAMES) -> np.ndarray:
+        """Raw (T, 28) features -> (T,) probability that a bow stroke starts at pose frame t,
+        from :attr:`bow_change_head` (delay applied as in :meth:`coefficients`)."""
+        if self.bow_change_head is None:
+            raise CheckpointError("this A2B model has no bow-change head (train it with "
+                                  "--bow-change-weight > 0)")
+        if chunk_frames < 1:
+            raise ValueError(f"chunk_frames must be >= 1, got {chunk_frames}")
+        x = torch.from_numpy(self.prepare_input(features))[None]
+        logits = run_chunked(HeadReadout(self.net, self.bow_change_head), x, chunk_frames)[0]
+        d = self.config.delay
+        return torch.sigmoid(logits[d:d + len(features), 0]).numpy()
+
     def decode(self, coefficients: np.ndarray, *, root_centred: bool = False) -> np.ndarray:
         """(T, n_pca) coefficients -> joints (T, 15, 3) metres (world frame unless root_centred)."""
         joints = self.normalizer.inverse(self.pca.inverse(coefficients))
@@ -186,6 +203,21 @@ class A2BModel:
         """
         return self.decode(self.coefficients(features, chunk_frames=chunk_frames),
                            root_centred=root_centred)
+
+
+class HeadReadout(nn.Module):
+    """``net``'s LSTM read out by ``head`` instead of the decoder: (B, T, F) -> (B, T, 1).
+    Starts in ``net``'s train/eval mode, so :func:`run_chunked` restores that mode."""
+
+    def __init__(self, net: nn.Module, head: nn.Module) -> None:
+        super().__init__()
+        self.net, self.head = net, head
+        self.train(net.training)
+
+    def forward(self, x: torch.Tensor, state: LSTMState | None = None
+                ) -> tuple[torch.Tensor, LSTMState]:
+        hidden, state = self.net.encode(x, state)
+        return self.head(hidden), state
 
 
 def check_features(features: np.ndarray, feature_dim: int = FEATURE_DIM) -> np.ndarray:
@@ -332,6 +364,9 @@ def save_checkpoint(model: A2BModel, path: str | os.PathLike, manifest: dict) ->
         "root": _tensor(model.root),
         "manifest": full,
     }
+    if model.bow_change_head is not None:
+        payload["bow_change_head"] = {k: v.detach().cpu().clone()
+                                      for k, v in model.bow_change_head.state_dict().items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         torch.save(payload, fh)
@@ -424,6 +459,10 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[A2BModel, dict]:
                     components=_array(pc, "components", (k, KEYPOINT_DIM)),
                     explained_variance=_array(pc, "explained_variance", (k,))),
             root=_array(payload, "root", (3,)))
+        if "bow_change_head" in payload:
+            head = nn.Linear(config.hidden, 1)
+            head.load_state_dict(payload["bow_change_head"], strict=True)
+            model = replace(model, bow_change_head=head.eval())
         manifest = dict(payload["manifest"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

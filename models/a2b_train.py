@@ -17,6 +17,12 @@ hand barely moves (the seed's "relatively fixed" right hand): on the held-out re
 bowing-attack F1 was no better than that of A2B fed another piece's audio. The velocity term
 rewards reversing where the ground truth reverses, whichever way the stroke goes.
 
+Optionally (``bow_change_weight`` > 0, off by default) a linear head reads the LSTM's
+outputs and is trained with a binary cross-entropy on the performer's stroke starts
+(:class:`BowChangeHead`); it is saved with the model, and poses never go through it. It shows
+what the hidden state knows: ``violinist evaluate`` scores its bow changes on the held-out
+piece beside the wrist's reversals.
+
 Deterministic on CPU: the same seed and data give bit-identical weights (random, numpy and
 torch seeded, deterministic algorithms on, one data order, no worker processes).
 """
@@ -36,7 +42,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from models.a2b import A2BConfig, A2BModel, A2BNet, check_features, pad_end, run_chunked
+from models.a2b import (A2BConfig, A2BModel, A2BNet, HeadReadout, check_features, pad_end,
+                        run_chunked)
 from models.errors import DatasetError, ViolinistError
 from models.features import FEATURE_DIM, FeatureStats
 from models.io import atomic_path
@@ -153,14 +160,16 @@ class TrainHistory:
     """Per-epoch losses and the run's summary.
 
     ``train_loss`` and ``val_loss`` (the early-stopping criterion) are the masked MSE on PCA
-    coefficients plus the weighted wrist velocity term; ``val_mse`` and
-    ``val_wrist_velocity`` are the two parts of ``val_loss`` (unweighted).
+    coefficients plus the weighted wrist velocity term (plus the weighted bow-change BCE when
+    a head is trained); ``val_mse``, ``val_wrist_velocity`` and ``val_bow_change`` are the
+    parts of ``val_loss`` (unweighted; the last is empty without a head).
     """
 
     train_loss: list[float] = field(default_factory=list)
     val_loss: list[float] = field(default_factory=list)
     val_mse: list[float] = field(default_factory=list)
     val_wrist_velocity: list[float] = field(default_factory=list)
+    val_bow_change: list[float] = field(default_factory=list)
     epoch_seconds: list[float] = field(default_factory=list)
     best_epoch: int = -1
     best_val_loss: float = math.inf
@@ -177,6 +186,7 @@ class TrainHistory:
             "val_loss": [float(v) for v in self.val_loss],
             "val_mse": [float(v) for v in self.val_mse],
             "val_wrist_velocity": [float(v) for v in self.val_wrist_velocity],
+            "val_bow_change": [float(v) for v in self.val_bow_change],
             "best_epoch": int(self.best_epoch),
             "best_val_loss": float(self.best_val_loss),
             "baseline_val_loss": float(self.baseline_val_loss),
@@ -492,9 +502,10 @@ class WristVelocityTerm:
 
 @dataclass
 class BowChangeHead:
-    """A training-only linear read-out of the LSTM's outputs: does a stroke start at the
-    frame being predicted? Its masked binary cross-entropy, times ``weight``, joins the loss,
-    so the hidden state has to carry where the bow changes; the shipped network has no head."""
+    """A linear read-out of the LSTM's outputs, trained beside the decoder: does a stroke
+    start at the frame being predicted? Its masked binary cross-entropy, times ``weight``,
+    joins the loss, so the hidden state has to carry where the bow changes. The trained layer
+    is kept as :attr:`A2BModel.bow_change_head`; poses never go through it."""
 
     layer: torch.nn.Linear
     weight: float
@@ -506,6 +517,21 @@ class BowChangeHead:
         bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels,
                                                                    reduction="none")
         return (bce * mask).sum()
+
+    def mean_error(self, net: A2BNet, data: Sequence["_Aligned"]) -> float:
+        """Mean BCE per labelled frame over whole sequences (eval mode, zero start state)."""
+        readout = HeadReadout(net, self.layer)
+        total, count = 0.0, 0.0
+        for d in data:
+            if not d.changes_mask.any():
+                continue
+            logits = run_chunked(readout, torch.from_numpy(d.inputs)[None])[0, :, 0]
+            with torch.no_grad():
+                bce = torch.nn.functional.binary_cross_entropy_with_logits(
+                    logits, torch.from_numpy(d.changes), reduction="none")
+            total += float((bce * torch.from_numpy(d.changes_mask)).sum(dtype=torch.float64))
+            count += float(d.changes_mask.sum())
+        return total / max(count, 1.0)
 
 
 def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
@@ -544,8 +570,8 @@ def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y
         loss.backward()
         total += float(loss.detach())
         state = (state[0].detach(), state[1].detach())
-    torch.nn.utils.clip_grad_norm_([q for group in optimizer.param_groups for q in group["params"]],
-                                   max_grad_norm)
+    trained = [q for group in optimizer.param_groups for q in group["params"]]
+    torch.nn.utils.clip_grad_norm_(trained, max_grad_norm)
     optimizer.step()
     return total
 
@@ -668,6 +694,7 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
         history = TrainHistory(baseline_val_loss=_baseline_loss(val_data, velocity),
                                n_pca=pca.n_components, explained_variance_ratio=ratio)
         best_state = copy.deepcopy(net.state_dict())
+        best_head = copy.deepcopy(head.layer.state_dict()) if head else None
         since_best = 0
         bar = tqdm(range(config.max_epochs), desc="A2B", unit="epoch", disable=not progress,
                    leave=False)
@@ -684,6 +711,10 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
             train_loss = float(np.average(losses, weights=weights)) if losses else math.nan
             val_mse, val_velocity = evaluate_loss(net, val_data, velocity)
             val_loss = val_mse + (velocity.weight * val_velocity if velocity else 0.0)
+            if head is not None:
+                val_change = head.mean_error(net, val_data)
+                val_loss += head.weight * val_change
+                history.val_bow_change.append(val_change)
             history.val_mse.append(val_mse)
             history.val_wrist_velocity.append(val_velocity)
             history.train_loss.append(train_loss)
@@ -692,6 +723,7 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
             if val_loss < history.best_val_loss:
                 history.best_val_loss, history.best_epoch = val_loss, epoch
                 best_state = copy.deepcopy(net.state_dict())
+                best_head = copy.deepcopy(head.layer.state_dict()) if head else None
                 since_best = 0
             else:
                 since_best += 1
@@ -703,8 +735,11 @@ def train_a2b(train: Sequence[TrainingSequence], val: Sequence[TrainingSequence]
         bar.close()
         net.load_state_dict(best_state)
         net.eval()
+        if head is not None:
+            head.layer.load_state_dict(best_head)
+            head.layer.eval()
     model = A2BModel(net=net, config=net_config, feature_stats=stats, normalizer=normalizer,
-                     pca=pca, root=root)
+                     pca=pca, root=root, bow_change_head=head.layer if head else None)
     return model, history
 
 

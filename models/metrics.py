@@ -212,6 +212,18 @@ def _detection_scores(num_matched: int, num_pred: int, num_gt: int) -> tuple[flo
     return precision, recall, f1
 
 
+def event_scores(pred_frames: np.ndarray, gt_frames: np.ndarray,
+                 tolerance: int = ATTACK_TOLERANCE_FRAMES) -> dict[str, float]:
+    """Detection scores of predicted event frames against true ones, paired one-to-one by
+    :func:`match_events` within ``±tolerance`` frames: ``precision``, ``recall``, ``f1``,
+    and the counts ``predicted`` and ``true``."""
+    pred_frames, gt_frames = np.asarray(pred_frames).ravel(), np.asarray(gt_frames).ravel()
+    matched = len(match_events(pred_frames, gt_frames, tolerance))
+    precision, recall, f1 = _detection_scores(matched, len(pred_frames), len(gt_frames))
+    return {"precision": precision, "recall": recall, "f1": f1,
+            "predicted": float(len(pred_frames)), "true": float(len(gt_frames))}
+
+
 def bowing_attack_f1(pred: np.ndarray, gt: np.ndarray,
                      tolerance: int = ATTACK_TOLERANCE_FRAMES, joint: int | str = RIGHT_WRIST,
                      deadband: float = ATTACK_DEADBAND_M) -> dict[str, float]:

@@ -295,6 +295,31 @@ def test_checkpoint_round_trip(tmp_path):
     assert {"project_version", "data", "created"} <= set(got)
 
 
+def test_bow_change_head_travels_in_the_checkpoint(tmp_path):
+    model = A2BModel.untrained(SMALL, seed=5)
+    with pytest.raises(CheckpointError, match="no bow-change head"):
+        model.bow_change_probability(random_features(10))
+    assert load_checkpoint(save_checkpoint(model, tmp_path / "plain.pt", {}))[0] \
+        .bow_change_head is None
+    torch.manual_seed(0)
+    headed = replace(model, bow_change_head=nn.Linear(SMALL.hidden, 1).eval())
+    feats = random_features(50)
+    p = headed.bow_change_probability(feats)
+    assert not headed.net.training  # left in eval mode
+    assert p.shape == (50,) and p.dtype == np.float32 and np.all((p > 0) & (p < 1))
+    # the head reads the LSTM's output at step t + delay for pose frame t
+    x = torch.from_numpy(headed.prepare_input(feats))[None]
+    with torch.no_grad():
+        hidden, _ = headed.net.encode(x)
+        by_hand = torch.sigmoid(headed.bow_change_head(hidden))[0, SMALL.delay:, 0].numpy()
+    np.testing.assert_allclose(p, by_hand, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(headed.bow_change_probability(feats, chunk_frames=7), p,
+                               rtol=1e-5, atol=1e-6)
+    loaded, _ = load_checkpoint(save_checkpoint(headed, tmp_path / "head.pt", {}))
+    np.testing.assert_array_equal(loaded.bow_change_probability(feats), p)
+    np.testing.assert_array_equal(loaded.predict(feats), headed.predict(feats))
+
+
 def test_checkpoint_refuses_non_json_manifest(tmp_path):
     with pytest.raises(CheckpointError):
         save_checkpoint(A2BModel.untrained(SMALL), tmp_path / "a.pt", {"data": object()})
@@ -672,12 +697,17 @@ def labelled_bowing_sequence(piece: str, seed: int) -> TrainingSequence:
 def test_bow_change_head_shapes_training_but_not_the_shipped_network():
     train = [labelled_bowing_sequence(p, seed) for seed, p in enumerate("aabb")]
     val = [labelled_bowing_sequence("v", 10)]
-    base = replace(LEARN_CONFIG, max_epochs=3, patience=3)
+    base = replace(LEARN_CONFIG, max_epochs=12, patience=12)
     plain, _ = train_a2b(train, val, base, progress=False)
     with_head, _ = train_a2b(train, val, replace(base, bow_change_weight=5.0), progress=False)
     again, _ = train_a2b(train, val, replace(base, bow_change_weight=5.0), progress=False)
     keys = set(plain.net.state_dict())
-    assert set(with_head.net.state_dict()) == keys          # no head in the saved network
+    assert set(with_head.net.state_dict()) == keys          # the network itself is unchanged
+    assert plain.bow_change_head is None and with_head.bow_change_head is not None
+    # the head learnt where the strokes start: its probability is higher on attack frames
+    test = labelled_bowing_sequence("t", 20)
+    p = with_head.bow_change_probability(test.features)
+    assert p[test.bow_changes > 0].mean() > p[test.bow_changes == 0].mean() + 0.1
     lstm = "lstm.weight_hh_l0"
     assert not torch.equal(plain.net.state_dict()[lstm], with_head.net.state_dict()[lstm])
     for key in keys:                                        # and still deterministic

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from dataclasses import replace
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
@@ -227,3 +229,55 @@ def test_figure_one_is_one_row_per_skeleton_and_one_column_per_keyframe(tmp_path
     assert iio.imread(path).shape == (2 * height, 2 * width, 3)
     with pytest.raises(ViolinistError, match="differ in length"):
         ev.figure_one({"a": gt, "b": gt[:20]}, tmp_path / "x.png")
+
+
+# --------------------------------------------------------------------------- bow-change table
+
+
+def test_peak_frames_are_local_maxima_above_the_threshold():
+    p = np.array([0.1, 0.6, 0.4, 0.9, 0.9, 0.2, 0.45, 0.3, 0.7])
+    assert ev.peak_frames(p).tolist() == [1, 3, 8]
+    assert ev.peak_frames(p, threshold=0.4).tolist() == [1, 3, 6, 8]
+    assert ev.peak_frames(np.zeros(0)).tolist() == []
+
+
+def test_bow_change_rows_score_aligned_peaks_against_their_shifts():
+    T = 300
+    truth = np.zeros(T)
+    truth[[20, 61, 90, 150, 173, 240]] = 1.0
+    exact = np.where(truth > 0, 0.9, 0.05)
+    late = np.roll(exact, 2)  # within tolerance
+    rows = ev.bow_change_rows({"a": exact, "b": late}, {"a": truth, "b": truth})
+    hit, chance = rows[ev.BOW_CHANGE_ROW], rows[ev.BOW_CHANGE_SHIFT_ROW]
+    assert hit["f1"] == hit["precision"] == hit["recall"] == 1.0
+    assert hit["predicted"] == hit["true"] == 12.0
+    assert chance["f1"] < 0.5 and chance["true"] == 12.0
+    silent = ev.bow_change_rows({"a": np.zeros(T)}, {"a": truth})[ev.BOW_CHANGE_ROW]
+    assert silent["f1"] == 0.0 and silent["predicted"] == 0.0
+
+
+def test_evaluate_adds_the_bow_change_table_for_a_model_with_a_head(tmp_path, capsys):
+    import torch
+
+    from models.datasets import load_dataset
+    from models.skeleton import SkeletonSequence
+
+    data = write_tiny_dataset(tmp_path / "data", seconds=2.0)
+    for entry in load_dataset(data):  # give the motion the performer's bow directions
+        motion = entry.load_motion()
+        direction = np.where((np.arange(len(motion)) // 9) % 2 == 0, 1, -1)
+        SkeletonSequence(motion.joints, annotations={"bow_direction": direction}).save(
+            entry.motion_path)
+    torch.manual_seed(0)
+    model = replace(posed_model(), bow_change_head=torch.nn.Linear(CONFIG.hidden, 1).eval())
+    ckpt = save_checkpoint(model, tmp_path / "a2b.pt",
+                           {"held_out_piece": "gamma", "data": {"train_pieces": ["alpha"]}})
+    out = tmp_path / "out"
+    argv = ["evaluate", "--data", str(data), "--checkpoint", str(ckpt), "--no-refiners",
+            "--cache", str(tmp_path / "cache"), "-o", str(out)]
+    assert main(argv) == 0
+    assert "Bow changes from A2B's hidden state" in capsys.readouterr().out
+    document = json.loads((out / "bow_changes.json").read_text())
+    assert list(document["rows"]) == [ev.BOW_CHANGE_ROW, ev.BOW_CHANGE_SHIFT_ROW]
+    # 60 frames, the bow changing every 9 after the first stroke: 6 changes
+    assert document["rows"][ev.BOW_CHANGE_ROW]["true"] == 6.0

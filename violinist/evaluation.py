@@ -7,6 +7,8 @@
   time* (circularly, mean over :data:`TIME_SHIFTS` shifts: the same motion at the wrong
   moments, so it keeps the bowing rate and tells how much of A2B's score comes from reversals
   landing on the right frames). Columns: :data:`A2B_COLUMNS`.
+- :func:`bow_change_rows`: for a model trained with a bow-change head, how well the head
+  finds the performer's stroke starts, against the same starts shifted in time (chance).
 - :func:`refiner_rows`: ground truth, raw A2B, A2B + IK and A2B + DDPG with
   :data:`policies.compare.COLUMNS` (tracking, motion and kinematic checks).
 - :func:`plot_right_wrist`: the right wrist's x, y, z over time, prediction against ground truth.
@@ -44,6 +46,10 @@ TIME_SHIFTS = 16
 """Circular shifts of A2B's own prediction averaged in :data:`TIME_SHIFT_ROW`: evenly spaced
 from 10 % to 90 % of the take's length."""
 GROUND_TRUTH_ROW = "ground truth"
+BOW_CHANGE_ROW = "bow-change head"
+BOW_CHANGE_SHIFT_ROW = "bow-change head, shifted in time"
+BOW_CHANGE_THRESHOLD = 0.5
+"""Probability at or above which a peak of the bow-change head counts as a stroke start."""
 
 A2B_COLUMNS: tuple[tuple[str, str], ...] = (
     ("l1", "L1 (m)"),
@@ -120,19 +126,65 @@ def time_shifted_metrics(pred: np.ndarray, gt: np.ndarray, shifts: int = TIME_SH
     ``pred``, ``gt`` (T, 15, 3); shifts evenly spaced from 10 % to 90 % of T frames (at least
     one frame). Spikes are averaged too (the wrap-around step can add one).
     """
-    T = len(gt)
-    offsets = sorted({max(1, int(round(T * f))) % T or 1
-                      for f in np.linspace(0.1, 0.9, shifts)})
-    scores = [evaluate_sequences(np.roll(pred, k, axis=0), gt) for k in offsets]
+    scores = [evaluate_sequences(np.roll(pred, k, axis=0), gt)
+              for k in shift_offsets(len(gt), shifts)]
     return {key: float(np.mean([m[key] for m in scores])) for key in scores[0]}
 
 
-def _aggregate(items: Sequence[tuple[int, Mapping[str, float]]]) -> dict[str, float]:
-    """Frame-weighted means over takes (sums for :data:`SUMMED_KEYS`)."""
+def shift_offsets(frames: int, shifts: int = TIME_SHIFTS) -> list[int]:
+    """The circular shifts (frames, ascending, each >= 1) of the time-shift control:
+    ``shifts`` evenly spaced from 10 % to 90 % of ``frames``, duplicates merged."""
+    return sorted({max(1, int(round(frames * f))) % frames or 1
+                   for f in np.linspace(0.1, 0.9, shifts)})
+
+
+# --------------------------------------------------------------------------- bow-change table
+
+
+def peak_frames(probability: np.ndarray, threshold: float = BOW_CHANGE_THRESHOLD) -> np.ndarray:
+    """Frames (K,) where a (T,) probability has a local maximum of at least ``threshold``
+    (a plateau counts once, at its first frame)."""
+    p = np.asarray(probability, dtype=np.float64).ravel()
+    if len(p) == 0:
+        return np.zeros(0, np.int64)
+    left = np.concatenate([[-np.inf], p[:-1]])
+    right = np.concatenate([p[1:], [-np.inf]])
+    return np.flatnonzero((p >= threshold) & (p > left) & (p >= right)).astype(np.int64)
+
+
+def bow_change_rows(probabilities: Mapping[str, np.ndarray], changes: Mapping[str, np.ndarray],
+                    threshold: float = BOW_CHANGE_THRESHOLD) -> dict[str, dict[str, float]]:
+    """How well A2B's bow-change head finds the performer's stroke starts on held-out takes.
+
+    ``probabilities`` and ``changes`` map take names to (T,) arrays: the head's probability
+    and the true stroke starts (1.0 where one starts). Predicted starts are the peaks of at
+    least ``threshold`` (:func:`peak_frames`), matched within the attack tolerance. Rows
+    :data:`BOW_CHANGE_ROW` and :data:`BOW_CHANGE_SHIFT_ROW` (the predicted starts circularly
+    shifted, mean over :func:`shift_offsets`: the chance level at this rate of starts); values
+    from :func:`models.metrics.event_scores`, frame-weighted over takes (counts summed).
+    """
+    from models.metrics import event_scores
+
+    aligned, shifted = [], []
+    for name, probability in probabilities.items():
+        truth = np.flatnonzero(np.asarray(changes[name]) > 0.5)
+        peaks = peak_frames(probability, threshold)
+        T = len(probability)
+        aligned.append((T, event_scores(peaks, truth)))
+        runs = [event_scores(np.sort((peaks + k) % T), truth) for k in shift_offsets(T)]
+        shifted.append((T, {key: float(np.mean([r[key] for r in runs])) for key in runs[0]}))
+    summed = frozenset({"predicted", "true"})
+    return {BOW_CHANGE_ROW: _aggregate(aligned, summed),
+            BOW_CHANGE_SHIFT_ROW: _aggregate(shifted, summed)}
+
+
+def _aggregate(items: Sequence[tuple[int, Mapping[str, float]]],
+               summed: frozenset[str] = SUMMED_KEYS) -> dict[str, float]:
+    """Frame-weighted means over takes (sums for the keys in ``summed``)."""
     total = sum(T for T, _ in items)
     out = {}
     for key in items[0][1]:
-        if key in SUMMED_KEYS:
+        if key in summed:
             out[key] = float(sum(m[key] for _, m in items))
         else:
             out[key] = float(sum(T * m[key] for T, m in items) / total)
@@ -342,8 +394,10 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
 
 
 __all__ = [
-    "A2B_COLUMNS", "A2B_ROW", "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW",
+    "A2B_COLUMNS", "A2B_ROW", "BOW_CHANGE_ROW", "BOW_CHANGE_SHIFT_ROW", "BOW_CHANGE_THRESHOLD",
+    "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW",
     "TIME_SHIFT_ROW", "TIME_SHIFTS", "Take", "time_shifted_metrics",
-    "a2b_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
-    "mean_pose", "pick_other", "plot_right_wrist", "refiner_rows", "write_table",
+    "a2b_rows", "bow_change_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
+    "mean_pose", "peak_frames", "pick_other", "plot_right_wrist", "refiner_rows",
+    "shift_offsets", "write_table",
 ]

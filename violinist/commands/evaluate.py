@@ -13,6 +13,7 @@ DEFAULT_POLICY = Path("assets/checkpoints/ddpg_bowing_arm.pt")
 DEFAULT_OUT = Path("out/evaluate")
 A2B_STEM = "a2b"
 REFINER_STEM = "refiners"
+BOW_CHANGE_STEM = "bow_changes"
 WRIST_PLOT = "right_wrist.png"
 FIGURE = "figure1.png"
 
@@ -47,6 +48,28 @@ def load_takes(folder: Path, cache_dir: Path | None = None):
     takes = [Take(name=s.name, piece=s.piece, features=s.features, joints=s.joints)
              for s in sequences]
     return takes, annotations
+
+
+def _bow_change_table(model, held, annotations, out: Path, meta: dict) -> list[Path]:
+    """The bow-change head's table (printed and written), when the takes carry the
+    performer's ``bow_direction``; returns the files written."""
+    from models.a2b_train import bow_change_frames
+    from models.metrics import format_table
+    from violinist import evaluation as ev
+
+    changes = {t.name: bow_change_frames(annotations[t.name]["bow_direction"][:len(t.joints)])
+               for t in held if "bow_direction" in annotations.get(t.name, {})}
+    if not changes:
+        print("the takes have no bow_direction annotation: bow-change table left out")
+        return []
+    probabilities = {t.name: model.bow_change_probability(t.features)
+                     for t in held if t.name in changes}
+    rows = ev.bow_change_rows(probabilities, changes)
+    ev.write_table(rows, out, BOW_CHANGE_STEM, {**meta, "threshold": ev.BOW_CHANGE_THRESHOLD})
+    print(f"\nBow changes from A2B's hidden state (peaks >= {ev.BOW_CHANGE_THRESHOLD:g}, "
+          f"+-3 frames)")
+    print(format_table(rows))
+    return [out / f"{BOW_CHANGE_STEM}.md", out / f"{BOW_CHANGE_STEM}.json"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(table))
 
     written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
+    if model.bow_change_head is not None:
+        written += _bow_change_table(model, held, annotations, args.out, meta)
     if not args.no_refiners:
         if not args.policy.is_file():
             print(f"no DDPG policy at {args.policy}: refiner table left out")

@@ -229,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
         "load_seconds": load_s,
         "train_seconds": train_s,
         "history": {key: summary[key] for key in ("train_loss", "val_loss", "val_mse",
-                                                  "val_wrist_velocity")},
+                                                  "val_wrist_velocity", "val_bow_change")},
     }
     manifest = {
         "version": MANIFEST_VERSION,
