@@ -185,9 +185,9 @@ def _jobs(args: argparse.Namespace) -> list[_Job]:
     for k in range(args.violinists):
         style = styled(_mix(args.seed, STYLE_SEED_SALT + k))
         for piece, notes in pieces:
+            seed = _mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8")))
             jobs.append(_Job(f"{piece}_performer-{k}{suffix}", piece, f"performer-{k}", notes,
-                             style, seed=_mix(args.seed, zlib.crc32(f"{piece}/{k}".encode("utf-8"))),
-                             tempo=args.tempo, transpose=args.transpose))
+                             style, seed=seed, tempo=args.tempo, transpose=args.transpose))
     return jobs
 
 
