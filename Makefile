@@ -45,16 +45,19 @@ a2b-checkpoint: $(STAMP)
 	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
 	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
 
-# The seed and held-out-piece study of the README (about 20 minutes after a2b-checkpoint's
-# data exists): each run trains a checkpoint under runs/a2b-study and prints its A2B table.
-A2B_STUDY := bwv1002_mov7:1: bwv1002_mov7:2: bwv1002_mov7:0:--wrist-velocity-weight=0 \
-  bwv1002_mov6:0: bwv1002_mov6:0:--wrist-velocity-weight=0 \
-  bwv1003_mov3:0: bwv1003_mov3:0:--wrist-velocity-weight=0
+# The seed and held-out-piece study of the README (about 25 minutes after a2b-checkpoint's
+# data exists): each run (held-out piece:seed:name suffix:extra options) trains a checkpoint
+# under runs/a2b-study and prints its A2B table; the "-head" run also trains a bow-change head
+# and prints how well it finds the held-out piece's bow changes.
+A2B_STUDY := bwv1002_mov7:1:: bwv1002_mov7:2:: bwv1002_mov7:0:-mse:--wrist-velocity-weight=0 \
+  bwv1002_mov7:0:-head:--bow-change-weight=5 \
+  bwv1002_mov6:0:: bwv1002_mov6:0:-mse:--wrist-velocity-weight=0 \
+  bwv1003_mov3:0:: bwv1003_mov3:0:-mse:--wrist-velocity-weight=0
 a2b-study: $(STAMP)
 	@for run in $(A2B_STUDY); do \
-	  piece=$${run%%:*}; rest=$${run#*:}; seed=$${rest%%:*}; extra=$${rest#*:}; \
-	  name=$$piece-seed$$seed$${extra:+-mse}; \
-	  echo "== held out $$piece, seed $$seed $${extra:-(velocity term on)}"; \
+	  piece=$${run%%:*}; rest=$${run#*:}; seed=$${rest%%:*}; rest=$${rest#*:}; \
+	  suffix=$${rest%%:*}; extra=$${rest#*:}; name=$$piece-seed$$seed$$suffix; \
+	  echo "== held out $$piece, seed $$seed $${extra:-(shipped settings)}"; \
 	  $(BIN)/violinist train a2b $(A2B_DATA) --exclude-piece $$piece --val-piece bwv1004_mov2 \
 	    --seed $$seed $$extra --no-progress -o runs/a2b-study/$$name.pt > /dev/null || exit 1; \
 	  $(BIN)/violinist evaluate --data data/a2b/bach-same --checkpoint runs/a2b-study/$$name.pt \
