@@ -57,9 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"{train.wrist_velocity_sign})")
     parser.add_argument("--bow-change-weight", type=float, default=train.bow_change_weight,
                         metavar="W",
-                        help="weight of a training-only head that reads from the LSTM where "
-                             "the performer changes bow (needs the datasets' bow_direction "
-                             f"annotation; default {train.bow_change_weight:g}: off)")
+                        help="weight of a bow-change head trained beside the decoder: it "
+                             "reads from the LSTM where the performer changes bow, is saved "
+                             "in the checkpoint and scored by evaluate; poses never use it "
+                             "(needs the datasets' bow_direction annotation; default "
+                             f"{train.bow_change_weight:g}: off)")
     parser.add_argument("--wrist-velocity-with-elbow", action=argparse.BooleanOptionalAction,
                         default=train.wrist_velocity_with_elbow,
                         help="the velocity term also covers the right elbow, one sign for both "
