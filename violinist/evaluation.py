@@ -82,12 +82,14 @@ RETARGET_STEPS = 150
 
 @dataclass(frozen=True)
 class Take:
-    """One recording of the evaluated piece: raw ``features`` (T, 28), ``joints`` (T, 15, 3) m."""
+    """One recording of the evaluated piece: raw ``features`` (T, 28), ``joints`` (T, 15, 3) m,
+    and the performer's stroke starts ``bow_changes`` (T,) when the motion says (else None)."""
 
     name: str
     piece: str
     features: np.ndarray
     joints: np.ndarray
+    bow_changes: np.ndarray | None = None
 
 
 # --------------------------------------------------------------------------- A2B table

@@ -45,20 +45,18 @@ def load_takes(folder: Path, cache_dir: Path | None = None):
 
     sequences = sequences_from_folder(folder, cache_dir=cache_dir)
     annotations = {e.name: e.load_motion().annotations for e in load_dataset(folder)}
-    takes = [Take(name=s.name, piece=s.piece, features=s.features, joints=s.joints)
-             for s in sequences]
+    takes = [Take(name=s.name, piece=s.piece, features=s.features, joints=s.joints,
+                  bow_changes=s.bow_changes) for s in sequences]
     return takes, annotations
 
 
-def _bow_change_table(model, held, annotations, out: Path, meta: dict) -> list[Path]:
+def _bow_change_table(model, held, out: Path, meta: dict) -> list[Path]:
     """The bow-change head's table (printed and written), when the takes carry the
-    performer's ``bow_direction``; returns the files written."""
-    from models.a2b_train import bow_change_frames
+    performer's stroke starts; returns the files written."""
     from models.metrics import format_table
     from violinist import evaluation as ev
 
-    changes = {t.name: bow_change_frames(annotations[t.name]["bow_direction"][:len(t.joints)])
-               for t in held if "bow_direction" in annotations.get(t.name, {})}
+    changes = {t.name: t.bow_changes for t in held if t.bow_changes is not None}
     if not changes:
         print("the takes have no bow_direction annotation: bow-change table left out")
         return []
@@ -115,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
 
     written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
     if model.bow_change_head is not None:
-        written += _bow_change_table(model, held, annotations, args.out, meta)
+        written += _bow_change_table(model, held, args.out, meta)
     if not args.no_refiners:
         if not args.policy.is_file():
             print(f"no DDPG policy at {args.policy}: refiner table left out")

@@ -111,10 +111,10 @@ class _Job:
             end = end if max_seconds is None else min(end, max_seconds)
             if self.tempo != 1.0:
                 audio = _time_stretch(audio, self.tempo, end)
-            if self.transpose:
-                audio = _pitch_shift(audio, self.transpose)
             if end < len(audio) / SAMPLE_RATE:
                 audio = audio[:int(round(end * SAMPLE_RATE))]
+            if self.transpose:
+                audio = _pitch_shift(audio, self.transpose)
             audio_name = f"{self.name}.flac"
             _write_flac(out / audio_name, audio, SAMPLE_RATE)
             source = BACH_SOURCE
