@@ -45,7 +45,7 @@ a2b-checkpoint: $(STAMP)
 	  --exclude-piece bwv1002_mov7 --val-piece bwv1004_mov2 --seed 0 --no-progress \
 	  --reproduce "make a2b-checkpoint" -o assets/checkpoints/a2b.pt
 
-# The seed and held-out-piece study of the README (about 10 minutes after a2b-checkpoint's
+# The seed and held-out-piece study of the README (about 11 minutes after a2b-checkpoint's
 # data exists): each run (held-out piece:seed:name suffix:extra options) trains a checkpoint
 # under runs/a2b-study and prints its A2B table; the "-head" run also trains a bow-change head
 # and prints how well it finds the held-out piece's bow changes.
