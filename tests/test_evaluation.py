@@ -278,6 +278,45 @@ def test_evaluate_adds_the_bow_change_table_for_a_model_with_a_head(tmp_path, ca
     assert main(argv) == 0
     assert "Bow changes from A2B's hidden state" in capsys.readouterr().out
     document = json.loads((out / "bow_changes.json").read_text())
-    assert list(document["rows"]) == [ev.BOW_CHANGE_ROW, ev.BOW_CHANGE_SHIFT_ROW]
+    assert list(document["rows"]) == [ev.BOW_CHANGE_ROW, ev.BOW_CHANGE_SHIFT_ROW, ev.WRIST_ROW,
+                                      ev.WRIST_SHIFT_ROW, ev.HEAD_STROKES_ROW,
+                                      ev.HEAD_STROKES_SHIFT_ROW]
     # 60 frames, the bow changing every 9 after the first stroke: 6 changes
     assert document["rows"][ev.BOW_CHANGE_ROW]["true"] == 6.0
+
+
+def test_strokes_on_reverse_the_wrist_exactly_at_the_events():
+    from models.metrics import attack_frames
+
+    T = 200
+    pred = np.repeat(tiny_motion(1, seed=0), T, axis=0)
+    pred[:, RIGHT_WRIST, 0] += 0.01 * np.sin(np.arange(T) / 7.0)  # moves along x
+    events = np.arange(10, T, 10)
+    stroked = ev.strokes_on(pred, events)
+    assert stroked.dtype == pred.dtype
+    np.testing.assert_array_equal(np.delete(stroked, RIGHT_WRIST, axis=1),
+                                  np.delete(pred, RIGHT_WRIST, axis=1))
+    # x is the prediction's own stroke axis: it reverses on the events and nowhere else
+    assert attack_frames(stroked[:, RIGHT_WRIST, 0]).tolist() == events.tolist()
+    assert np.ptp(stroked[:, RIGHT_WRIST, 1]) < 1e-6
+    assert abs(stroked[:, RIGHT_WRIST, 0].mean() - pred[:, RIGHT_WRIST, 0].mean()) < 0.01
+
+
+def test_wrist_timing_rows_score_the_wrist_and_the_head_driven_strokes():
+    T = 240
+    base = np.repeat(tiny_motion(1, seed=0), T, axis=0)
+    base[:, RIGHT_WRIST] += 0.01 * np.sin(np.arange(T) / 5.0)[:, None]  # along (1, 1, 1)
+    events = np.cumsum(np.random.default_rng(1).integers(6, 16, size=30))
+    events = events[events < T]
+    truth = ev.strokes_on(base, events)          # a ground truth whose strokes start there
+    peaks = np.full(T, 0.1)
+    peaks[events] = 0.9
+    rows = ev.wrist_timing_rows({"a": base}, {"a": truth}, {"a": peaks})
+    assert list(rows) == [ev.WRIST_ROW, ev.WRIST_SHIFT_ROW, ev.HEAD_STROKES_ROW,
+                          ev.HEAD_STROKES_SHIFT_ROW]
+    from models.metrics import bowing_attack_f1
+
+    assert rows[ev.WRIST_ROW]["f1"] == pytest.approx(bowing_attack_f1(base, truth)["f1"])
+    # strokes on the right frames score perfectly, and far better than the same shifted
+    assert rows[ev.HEAD_STROKES_ROW]["f1"] == pytest.approx(1.0)
+    assert rows[ev.HEAD_STROKES_SHIFT_ROW]["f1"] < 0.8

@@ -8,7 +8,9 @@
   moments, so it keeps the bowing rate and tells how much of A2B's score comes from reversals
   landing on the right frames). Columns: :data:`A2B_COLUMNS`.
 - :func:`bow_change_rows`: for a model trained with a bow-change head, how well the head
-  finds the performer's stroke starts, against the same starts shifted in time (chance).
+  finds the performer's stroke starts, against the same starts shifted in time (chance);
+  :func:`wrist_timing_rows`: A2B's wrist attack F1 beside that of a wrist made to reverse on
+  the head's peaks (:func:`strokes_on`), each with its time-shifted control.
 - :func:`refiner_rows`: ground truth, raw A2B, A2B + IK and A2B + DDPG with
   :data:`policies.compare.COLUMNS` (tracking, motion and kinematic checks).
 - :func:`plot_right_wrist`: the right wrist's x, y, z over time, prediction against ground truth.
@@ -50,6 +52,14 @@ BOW_CHANGE_ROW = "bow-change head"
 BOW_CHANGE_SHIFT_ROW = "bow-change head, shifted in time"
 BOW_CHANGE_THRESHOLD = 0.5
 """Probability at or above which a peak of the bow-change head counts as a stroke start."""
+WRIST_ROW = "A2B wrist, attack F1"
+WRIST_SHIFT_ROW = "A2B wrist, attack F1, shifted in time"
+HEAD_STROKES_ROW = "wrist reversing on the head's peaks, attack F1"
+HEAD_STROKES_SHIFT_ROW = "wrist reversing on the head's peaks, attack F1, shifted in time"
+STROKE_STEP_M = 0.01
+"""Metres a frame the diagnostic strokes of :func:`strokes_on` travel."""
+STROKE_CENTRING_FRAMES = 61
+"""Running-mean window (frames) taken off those strokes to keep them about the mean position."""
 
 A2B_COLUMNS: tuple[tuple[str, str], ...] = (
     ("l1", "L1 (m)"),
@@ -178,6 +188,58 @@ def bow_change_rows(probabilities: Mapping[str, np.ndarray], changes: Mapping[st
     summed = frozenset({"predicted", "true"})
     return {BOW_CHANGE_ROW: _aggregate(aligned, summed),
             BOW_CHANGE_SHIFT_ROW: _aggregate(shifted, summed)}
+
+
+def strokes_on(pred: np.ndarray, events: np.ndarray, step_m: float = STROKE_STEP_M
+               ) -> np.ndarray:
+    """``pred`` (T, 15, 3) with its right wrist replaced by strokes that reverse at ``events``.
+
+    The wrist moves ``step_m`` metres a frame along the prediction's own main direction of
+    wrist motion (first principal axis of its frame-to-frame velocity), turning round at each
+    event frame (the step from frame e to e + 1 goes the other way: an attack at e, as
+    :func:`models.metrics.attack_frames` counts), about the prediction's mean wrist position
+    (a running mean over
+    :data:`STROKE_CENTRING_FRAMES` frames is taken off, so the strokes do not drift away).
+    Only a diagnostic: what A2B's attack F1 would be if its wrist reversed on those frames.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    pred = validate_joints(pred)
+    T = len(pred)
+    flips = np.zeros(T)
+    flips[np.asarray(events, dtype=np.int64)] = 1.0
+    direction = np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)  # frame t -> t + 1
+    along = np.concatenate([[0.0], np.cumsum(direction[:-1])]) * step_m
+    along -= uniform_filter1d(along, STROKE_CENTRING_FRAMES, mode="nearest")
+    wrist = pred[:, RIGHT_WRIST].astype(np.float64)
+    velocity = np.diff(wrist, axis=0)
+    axis = (np.linalg.svd(velocity - velocity.mean(axis=0), full_matrices=False)[2][0]
+            if T > 2 else np.array([1.0, 0.0, 0.0]))
+    out = pred.copy()
+    out[:, RIGHT_WRIST] = (wrist.mean(axis=0) + along[:, None] * axis).astype(pred.dtype)
+    return out
+
+
+def wrist_timing_rows(predictions: Mapping[str, np.ndarray], truths: Mapping[str, np.ndarray],
+                      probabilities: Mapping[str, np.ndarray],
+                      threshold: float = BOW_CHANGE_THRESHOLD) -> dict[str, dict[str, float]]:
+    """Attack F1 of A2B's wrist and of :func:`strokes_on` the head's peaks, each beside its
+    time-shifted control: rows :data:`WRIST_ROW`, :data:`WRIST_SHIFT_ROW`,
+    :data:`HEAD_STROKES_ROW`, :data:`HEAD_STROKES_SHIFT_ROW`, each ``{"f1": ...}``,
+    frame-weighted over takes. ``predictions``, ``truths`` (T, 15, 3) and ``probabilities``
+    (T,) are keyed by take name."""
+    items: dict[str, list[tuple[int, dict[str, float]]]] = {
+        WRIST_ROW: [], WRIST_SHIFT_ROW: [], HEAD_STROKES_ROW: [], HEAD_STROKES_SHIFT_ROW: []}
+    for name, probability in probabilities.items():
+        gt, T = truths[name], len(truths[name])
+        for row, shift_row, pred in (
+                (WRIST_ROW, WRIST_SHIFT_ROW, predictions[name]),
+                (HEAD_STROKES_ROW, HEAD_STROKES_SHIFT_ROW,
+                 strokes_on(predictions[name], peak_frames(probability, threshold)))):
+            items[row].append((T, {"f1": bowing_attack_f1(pred, gt)["f1"]}))
+            shifted = time_shifted_metrics(pred, gt)["bowing_f1"]
+            items[shift_row].append((T, {"f1": shifted}))
+    return {row: _aggregate(values) for row, values in items.items()}
 
 
 def _aggregate(items: Sequence[tuple[int, Mapping[str, float]]],
@@ -397,9 +459,11 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
 
 __all__ = [
     "A2B_COLUMNS", "A2B_ROW", "BOW_CHANGE_ROW", "BOW_CHANGE_SHIFT_ROW", "BOW_CHANGE_THRESHOLD",
-    "GROUND_TRUTH_ROW", "MEAN_POSE_ROW", "OTHER_AUDIO_ROW",
+    "GROUND_TRUTH_ROW", "HEAD_STROKES_ROW", "HEAD_STROKES_SHIFT_ROW", "MEAN_POSE_ROW",
+    "OTHER_AUDIO_ROW", "STROKE_CENTRING_FRAMES", "STROKE_STEP_M", "WRIST_ROW",
+    "WRIST_SHIFT_ROW",
     "TIME_SHIFT_ROW", "TIME_SHIFTS", "Take", "time_shifted_metrics",
     "a2b_rows", "bow_change_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
     "mean_pose", "peak_frames", "pick_other", "plot_right_wrist", "refiner_rows",
-    "shift_offsets", "write_table",
+    "shift_offsets", "strokes_on", "wrist_timing_rows", "write_table",
 ]

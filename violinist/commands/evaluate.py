@@ -50,9 +50,11 @@ def load_takes(folder: Path, cache_dir: Path | None = None):
     return takes, annotations
 
 
-def _bow_change_table(model, held, out: Path, meta: dict) -> list[Path]:
+def _bow_change_table(model, held, predictions, out: Path, meta: dict) -> list[Path]:
     """The bow-change head's table (printed and written), when the takes carry the
-    performer's stroke starts; returns the files written."""
+    performer's stroke starts: the head's stroke starts, A2B's wrist reversals and a wrist
+    reversing on the head's peaks, each against its time-shifted control; returns the files
+    written."""
     from models.metrics import format_table
     from violinist import evaluation as ev
 
@@ -63,6 +65,8 @@ def _bow_change_table(model, held, out: Path, meta: dict) -> list[Path]:
     probabilities = {t.name: model.bow_change_probability(t.features)
                      for t in held if t.name in changes}
     rows = ev.bow_change_rows(probabilities, changes)
+    rows.update(ev.wrist_timing_rows(predictions, {t.name: t.joints for t in held},
+                                     probabilities))
     ev.write_table(rows, out, BOW_CHANGE_STEM, {**meta, "threshold": ev.BOW_CHANGE_THRESHOLD})
     print(f"\nBow changes from A2B's hidden state (peaks >= {ev.BOW_CHANGE_THRESHOLD:g}, "
           f"+-3 frames)")
@@ -113,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
     written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
     if model.bow_change_head is not None:
-        written += _bow_change_table(model, held, args.out, meta)
+        written += _bow_change_table(model, held, predictions, args.out, meta)
     if not args.no_refiners:
         if not args.policy.is_file():
             print(f"no DDPG policy at {args.policy}: refiner table left out")
