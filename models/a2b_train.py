@@ -513,10 +513,7 @@ class BowChangeHead:
     def error(self, hidden: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
               ) -> torch.Tensor:
         """Summed BCE over the frames ``mask`` (B, S) keeps; ``hidden`` (B, S, H)."""
-        logits = self.layer(hidden)[..., 0]
-        bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels,
-                                                                   reduction="none")
-        return (bce * mask).sum()
+        return _masked_bce(self.layer(hidden)[..., 0], labels, mask).sum()
 
     def mean_error(self, net: A2BNet, data: Sequence["_Aligned"]) -> float:
         """Mean BCE per labelled frame over whole sequences (eval mode, zero start state)."""
@@ -526,12 +523,19 @@ class BowChangeHead:
             if not d.changes_mask.any():
                 continue
             logits = run_chunked(readout, torch.from_numpy(d.inputs)[None])[0, :, 0]
-            with torch.no_grad():
-                bce = torch.nn.functional.binary_cross_entropy_with_logits(
-                    logits, torch.from_numpy(d.changes), reduction="none")
-            total += float((bce * torch.from_numpy(d.changes_mask)).sum(dtype=torch.float64))
+            bce = _masked_bce(logits, torch.from_numpy(d.changes),
+                              torch.from_numpy(d.changes_mask))
+            total += float(bce.sum(dtype=torch.float64))
             count += float(d.changes_mask.sum())
         return total / max(count, 1.0)
+
+
+def _masked_bce(logits: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
+                ) -> torch.Tensor:
+    """Per-frame binary cross-entropy of ``logits`` against ``labels``, 0 where ``mask`` is 0."""
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels,
+                                                               reduction="none")
+    return bce * mask
 
 
 def train_step(net: A2BNet, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,

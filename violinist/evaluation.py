@@ -198,8 +198,8 @@ def strokes_on(pred: np.ndarray, events: np.ndarray, step_m: float = STROKE_STEP
     wrist motion (first principal axis of its frame-to-frame velocity), turning round at each
     event frame (the step from frame e to e + 1 goes the other way: an attack at e, as
     :func:`models.metrics.attack_frames` counts), about the prediction's mean wrist position
-    (a running mean over
-    :data:`STROKE_CENTRING_FRAMES` frames is taken off, so the strokes do not drift away).
+    (a running mean over :data:`STROKE_CENTRING_FRAMES` frames is taken off, so the strokes
+    do not drift away).
     Only a diagnostic: what A2B's attack F1 would be if its wrist reversed on those frames.
     """
     from scipy.ndimage import uniform_filter1d
@@ -237,8 +237,9 @@ def wrist_timing_rows(predictions: Mapping[str, np.ndarray], truths: Mapping[str
                 (HEAD_STROKES_ROW, HEAD_STROKES_SHIFT_ROW,
                  strokes_on(predictions[name], peak_frames(probability, threshold)))):
             items[row].append((T, {"f1": bowing_attack_f1(pred, gt)["f1"]}))
-            shifted = time_shifted_metrics(pred, gt)["bowing_f1"]
-            items[shift_row].append((T, {"f1": shifted}))
+            shifted = [bowing_attack_f1(np.roll(pred, k, axis=0), gt)["f1"]
+                       for k in shift_offsets(T)]  # the attack F1 of time_shifted_metrics
+            items[shift_row].append((T, {"f1": float(np.mean(shifted))}))
     return {row: _aggregate(values) for row, values in items.items()}
 
 
@@ -463,7 +464,7 @@ __all__ = [
     "OTHER_AUDIO_ROW", "STROKE_CENTRING_FRAMES", "STROKE_STEP_M", "WRIST_ROW",
     "WRIST_SHIFT_ROW",
     "TIME_SHIFT_ROW", "TIME_SHIFTS", "Take", "time_shifted_metrics",
-    "a2b_rows", "bow_change_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices", "labelled",
-    "mean_pose", "peak_frames", "pick_other", "plot_right_wrist", "refiner_rows",
-    "shift_offsets", "strokes_on", "wrist_timing_rows", "write_table",
+    "a2b_rows", "bow_change_rows", "figure_one", "fit_length", "ground_truth_row",
+    "keyframe_indices", "labelled", "mean_pose", "peak_frames", "pick_other",
+    "plot_right_wrist", "refiner_rows", "shift_offsets", "strokes_on", "wrist_timing_rows", "write_table",
 ]
