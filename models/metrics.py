@@ -250,6 +250,86 @@ def bowing_attack_f1(pred: np.ndarray, gt: np.ndarray,
     return scores
 
 
+ATTACK_BLOCK_FRAMES = 300
+"""Frames per block (10 s at 30 fps) of :func:`attack_counts`: long against the ±3-frame match
+window and a stroke, so blocks can be resampled as if independent."""
+
+BOOTSTRAP_RESAMPLES = 2000
+"""Resamples of :func:`paired_bootstrap_f1`."""
+
+
+def attack_counts(pred: np.ndarray, gt: np.ndarray, block: int = ATTACK_BLOCK_FRAMES,
+                  tolerance: int = ATTACK_TOLERANCE_FRAMES, joint: int | str = RIGHT_WRIST,
+                  deadband: float = ATTACK_DEADBAND_M) -> np.ndarray:
+    """The counts behind :func:`bowing_attack_f1`, per block of ``block`` frames ->
+    (ceil(T / block), 3 axes, 3) float: matched pairs, predicted attacks, true attacks.
+
+    Attacks are matched over the whole sequence, as in :func:`bowing_attack_f1`; a predicted
+    or true attack counts in the block of its frame, a pair in the block of its true attack.
+    So the sums over blocks are exactly the whole sequence's counts, and
+    ``f1_from_counts(counts.sum(0)) == bowing_attack_f1(pred, gt)["f1"]``.
+    """
+    if int(block) != block or block < 1:
+        raise ViolinistError(f"attack block must be a whole number of frames >= 1, got {block}")
+    pred_arr, gt_arr = _as_pair(pred, gt)
+    j = _joint_index(joint)
+    blocks = -(-len(gt_arr) // int(block))
+    counts = np.zeros((blocks, len(AXES), 3))
+    for axis in range(len(AXES)):
+        pred_attacks = attack_frames(pred_arr[:, j, axis], deadband)
+        gt_attacks = attack_frames(gt_arr[:, j, axis], deadband)
+        pairs = match_events(pred_attacks, gt_attacks, tolerance)
+        matched = np.array([g for _, g in pairs], dtype=np.int64)
+        for column, frames in enumerate((matched, pred_attacks, gt_attacks)):
+            np.add.at(counts[:, axis, column], frames // int(block), 1.0)
+    return counts
+
+
+def f1_from_counts(counts: np.ndarray) -> np.ndarray:
+    """Mean-over-axes F1 of counts (..., 3 axes, 3) of :func:`attack_counts` -> (...).
+
+    Per axis ``2 matched / (predicted + true)``; an axis with neither counts 1, as in
+    :func:`bowing_attack_f1`.
+    """
+    counts = np.asarray(counts, dtype=np.float64)
+    if counts.ndim < 2 or counts.shape[-2:] != (len(AXES), 3):
+        raise ViolinistError(f"attack counts must have shape (..., 3, 3), got {counts.shape}")
+    total = counts[..., 1] + counts[..., 2]
+    f1 = np.where(total > 0, 2.0 * counts[..., 0] / np.maximum(total, 1.0), 1.0)
+    return f1.mean(axis=-1)
+
+
+def paired_bootstrap_f1(counts_a: np.ndarray, counts_b: np.ndarray,
+                        resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0,
+                        level: float = 0.95) -> dict[str, float]:
+    """How sure is it that ``a`` scores a higher attack F1 than ``b`` on the same frames?
+
+    ``counts_a``, ``counts_b`` (N blocks, 3, 3) of :func:`attack_counts` on the same ground
+    truth and blocks. Blocks are drawn with replacement, the same draw for both, ``resamples``
+    times (seeded); each draw gives ``f1(a) - f1(b)`` from the summed counts. Returns
+    ``difference`` (on all blocks), ``low`` and ``high`` (the central ``level`` interval of
+    the draws) and ``share_above`` (fraction of draws with ``a`` above ``b``).
+    """
+    a, b = np.asarray(counts_a, np.float64), np.asarray(counts_b, np.float64)
+    if a.shape != b.shape or a.ndim != 3 or len(a) == 0:
+        raise ViolinistError(f"paired attack counts must share a shape (N >= 1, 3, 3), got "
+                             f"{a.shape} and {b.shape}")
+    if int(resamples) != resamples or resamples < 1:
+        raise ViolinistError(f"bootstrap resamples must be >= 1, got {resamples}")
+    if not 0.0 < level < 1.0:
+        raise ViolinistError(f"bootstrap level must be in (0, 1), got {level}")
+    draws = np.random.default_rng(seed).integers(0, len(a), size=(int(resamples), len(a)))
+    picked = np.zeros((int(resamples), len(a)))
+    np.add.at(picked, (np.arange(int(resamples))[:, None], draws), 1.0)  # block multiplicities
+    gap = (f1_from_counts(np.einsum("rn,nij->rij", picked, a))
+           - f1_from_counts(np.einsum("rn,nij->rij", picked, b)))
+    tail = 100.0 * (1.0 - level) / 2.0
+    return {"difference": float(f1_from_counts(a.sum(0)) - f1_from_counts(b.sum(0))),
+            "low": float(np.percentile(gap, tail)),
+            "high": float(np.percentile(gap, 100.0 - tail)),
+            "share_above": float(np.mean(gap > 0.0))}
+
+
 # --------------------------------------------------------------------------- pose similarity
 
 

@@ -128,6 +128,41 @@ def test_other_piece_must_differ_and_exist():
         ev.a2b_rows(posed_model(), [a], a)
 
 
+def test_attack_f1_rows_test_a2b_against_every_baseline():
+    from models.metrics import attack_counts, f1_from_counts
+
+    model = SpyModel(posed_model(seed=1))
+    held = [take("h-1", "held", 90, 1), take("h-2", "held", 60, 2)]
+    others = [take("o-1", "other", 40, 3), take("o-2", "third", 70, 4)]
+    rows = ev.attack_f1_rows(model, held, others)
+    assert list(rows) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, "A2B, audio of o-1", "A2B, audio of o-2",
+                          "A2B, other pieces' audio, 2 pooled", ev.TIME_SHIFT_ROW]
+    assert list(rows[ev.A2B_ROW]) == ["attack F1"]
+    for row in list(rows)[1:]:
+        assert list(rows[row]) == list(ev.ATTACK_F1_COLUMNS)
+        values = rows[row]
+        assert values["A2B minus this"] == pytest.approx(
+            rows[ev.A2B_ROW]["attack F1"] - values["attack F1"])
+        assert values["95% low"] <= values["95% high"] and 0 <= values["share A2B above"] <= 1
+    # A2B's F1 pools both takes' counts; the other-audio rows really feed the other features
+    preds = [model.model.predict(t.features) for t in held]
+    pooled = sum(attack_counts(p, t.joints).sum(0) for p, t in zip(preds, held))
+    assert rows[ev.A2B_ROW]["attack F1"] == pytest.approx(float(f1_from_counts(pooled)))
+    fed_o1 = model.model.predict(ev.fit_length(others[0].features, 90))
+    assert rows["A2B, audio of o-1"]["attack F1"] == pytest.approx(float(f1_from_counts(
+        attack_counts(fed_o1, held[0].joints).sum(0) + attack_counts(
+            model.model.predict(ev.fit_length(others[0].features, 60)), held[1].joints).sum(0))))
+    # the mean pose never turns, so A2B is above it in every draw when A2B turns at all
+    assert rows[ev.MEAN_POSE_ROW]["attack F1"] == 0.0
+    # one other take: no pooled row; given predictions are used as they are
+    given = {t.name: p for t, p in zip(held, preds)}
+    one = ev.attack_f1_rows(model.model, held, others[:1], given)
+    assert list(one) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, "A2B, audio of o-1", ev.TIME_SHIFT_ROW]
+    assert one["A2B, audio of o-1"] == rows["A2B, audio of o-1"]
+    with pytest.raises(ViolinistError, match="evaluated piece"):
+        ev.attack_f1_rows(model, held, [held[0]])
+
+
 def test_ground_truth_row_scores_itself_perfectly():
     gt = tiny_motion(90, seed=4)
     row = ev.ground_truth_row(gt)
@@ -188,6 +223,31 @@ def test_evaluate_command_writes_tables_and_plot(tiny_eval, tmp_path, capsys):
     assert document["meta"]["piece"] == "gamma" and document["meta"]["other_piece"] != "gamma"
     assert (out / "a2b.md").read_text().startswith("| method | L1 (m) |")
     assert iio.imread(out / "right_wrist.png").shape[:2] == (750, 1000)
+    attack = json.loads((out / "attack_f1.json").read_text())
+    others = attack["meta"]["other_takes"]
+    assert others and all("gamma" not in name for name in others)
+    assert list(attack["rows"]) == ([ev.A2B_ROW, ev.MEAN_POSE_ROW]
+                                    + [f"A2B, audio of {name}" for name in others]
+                                    + ([f"A2B, other pieces' audio, {len(others)} pooled"]
+                                       if len(others) > 1 else [])
+                                    + [ev.TIME_SHIFT_ROW])
+    assert "share A2B above" in printed
+
+
+def test_evaluate_other_data_adds_other_audio_and_refuses_the_same_piece(tiny_eval, tmp_path,
+                                                                        capsys):
+    root, data, ckpt = tiny_eval
+    base = ["evaluate", "--data", str(data), "--checkpoint", str(ckpt), "--no-refiners",
+            "--cache", str(root / "cache")]
+    assert main(base + ["-o", str(tmp_path / "one")]) == 0
+    assert main(base + ["--other-data", str(data), "-o", str(tmp_path / "bad")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "holds takes of the evaluated piece 'gamma'" in err and len(err.splitlines()) == 1
+    extra = write_tiny_dataset(tmp_path / "extra", seconds=2.0, pieces=("delta",))
+    assert main(base + ["--other-data", str(extra), "-o", str(tmp_path / "two")]) == 0
+    one = json.loads((tmp_path / "one" / "attack_f1.json").read_text())["meta"]["other_takes"]
+    two = json.loads((tmp_path / "two" / "attack_f1.json").read_text())["meta"]["other_takes"]
+    assert two[:len(one)] == one and len(two) > len(one)
 
 
 @pytest.mark.parametrize("piece, message", [("nope", "holds no take of 'nope'"),

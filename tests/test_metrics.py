@@ -193,6 +193,56 @@ def test_empty_attack_sets():
     assert gt_empty["f1"] == 0.0 and gt_empty["precision_x"] == 0.0
 
 
+def test_attack_counts_per_block_sum_to_the_whole_sequence():
+    gt, pred = still(40), still(40)
+    gt[:, RIGHT_WRIST, 0] += np.abs(((np.arange(40) - 10) % 20) - 10) * 0.01  # turns 10, 20, 30
+    pred[:, RIGHT_WRIST, 0] += np.interp(np.arange(40), [0, 10, 25, 39], [0.0, 0.1, -0.05, 0.09])
+    counts = metrics.attack_counts(pred, gt, block=15)
+    assert counts.shape == (3, 3, 3)  # ceil(40 / 15) blocks, x y z, matched/predicted/true
+    # x: the pair (10, 10) in block 0; predictions 10, 25 in blocks 0, 1; truths 10, 20, 30
+    np.testing.assert_array_equal(counts[:, 0], [[1, 1, 1], [0, 1, 1], [0, 0, 1]])
+    np.testing.assert_array_equal(counts[:, 1:], 0.0)  # y, z never move
+    assert metrics.f1_from_counts(counts.sum(0)) == pytest.approx(
+        metrics.bowing_attack_f1(pred, gt)["f1"])  # (0.4 + 1 + 1) / 3
+    moving = bowing(frames=100)
+    late = delayed(moving, 2)
+    for block in (1, 7, 300):
+        total = metrics.attack_counts(late, moving, block=block).sum(0)
+        assert metrics.f1_from_counts(total) == metrics.bowing_attack_f1(late, moving)["f1"]
+
+
+def test_paired_bootstrap_of_equal_and_of_clearly_different_predictions():
+    gt = bowing(frames=400)
+    exact = metrics.attack_counts(gt, gt, block=40)
+    missed = metrics.attack_counts(delayed(gt, 5), gt, block=40)  # every turn 5 frames late
+    same = metrics.paired_bootstrap_f1(exact, exact, resamples=200)
+    assert same == {"difference": 0.0, "low": 0.0, "high": 0.0, "share_above": 0.0}
+    clear = metrics.paired_bootstrap_f1(exact, missed, resamples=200)
+    assert clear["difference"] == pytest.approx(1.0)
+    assert clear["low"] == pytest.approx(1.0) and clear["share_above"] == 1.0
+    # half the blocks right, half late: a positive difference whose interval is not a point
+    mixed = np.concatenate([exact[:5], missed[5:]])
+    test = metrics.paired_bootstrap_f1(mixed, missed, resamples=500, seed=3)
+    assert test == metrics.paired_bootstrap_f1(mixed, missed, resamples=500, seed=3)
+    assert 0.0 < test["low"] < test["difference"] < test["high"] <= 1.0
+    assert test["share_above"] > 0.95
+
+
+def test_attack_count_and_bootstrap_arguments_are_checked():
+    gt = bowing(frames=60)
+    counts = metrics.attack_counts(gt, gt, block=20)
+    with pytest.raises(ViolinistError, match="block"):
+        metrics.attack_counts(gt, gt, block=0)
+    with pytest.raises(ViolinistError, match="share a shape"):
+        metrics.paired_bootstrap_f1(counts, counts[:2])
+    with pytest.raises(ViolinistError, match="resamples"):
+        metrics.paired_bootstrap_f1(counts, counts, resamples=0)
+    with pytest.raises(ViolinistError, match="level"):
+        metrics.paired_bootstrap_f1(counts, counts, level=1.0)
+    with pytest.raises(ViolinistError, match="shape"):
+        metrics.f1_from_counts(np.zeros((3, 2)))
+
+
 def test_match_events_is_one_to_one_and_maximal():
     # nearest-first would pair 3 with 4 and leave 7 alone; the maximum pairing has two pairs
     assert metrics.match_events([3, 7], [0, 4], tolerance=3) == [(3, 0), (7, 4)]

@@ -7,6 +7,8 @@
   time* (circularly, mean over :data:`TIME_SHIFTS` shifts: the same motion at the wrong
   moments, so it keeps the bowing rate and tells how much of A2B's score comes from reversals
   landing on the right frames). Columns: :data:`A2B_COLUMNS`.
+- :func:`attack_f1_rows`: how sure A2B's bowing-attack F1 is above each baseline (a paired
+  block bootstrap of the difference), with A2B fed every other piece at hand, not only one.
 - :func:`bow_change_rows`: for a model trained with a bow-change head, how well the head
   finds the performer's stroke starts, against the same starts shifted in time (chance);
   :func:`wrist_timing_rows`: A2B's wrist attack F1 beside that of a wrist made to reverse on
@@ -36,8 +38,9 @@ import numpy as np
 from models.a2b import A2BModel
 from models.io import atomic_path
 from models.errors import DatasetError, ViolinistError
-from models.metrics import (bone_length_std, bowing_attack_f1, evaluate_sequences, format_table,
-                            l1, mean_jerk, range_of_motion_ratio, spike_count)
+from models.metrics import (attack_counts, bone_length_std, bowing_attack_f1, evaluate_sequences,
+                            f1_from_counts, format_table, l1, mean_jerk, paired_bootstrap_f1,
+                            range_of_motion_ratio, spike_count)
 from models.skeleton import FPS, JOINT_INDEX, RIGHT_WRIST, validate_joints
 
 A2B_ROW = "A2B"
@@ -74,6 +77,9 @@ A2B_COLUMNS: tuple[tuple[str, str], ...] = (
     ("bone_std_max", "bone std max (m)"),
 )
 """(key of :func:`models.metrics.evaluate_sequences`, column name), in table order."""
+ATTACK_F1_COLUMNS: tuple[str, ...] = ("attack F1", "A2B minus this", "95% low", "95% high",
+                                       "share A2B above")
+"""Columns of :func:`attack_f1_rows`."""
 SUMMED_KEYS = frozenset({"spikes"})
 """Metrics summed over a piece's takes; the others are frame-weighted means."""
 
@@ -285,6 +291,59 @@ def a2b_rows(model: A2BModel, takes: Sequence[Take], other: Take
     return {row: _aggregate(items) for row, items in per_row.items()}, predictions
 
 
+def attack_f1_rows(model: A2BModel, takes: Sequence[Take], others: Sequence[Take],
+                   predictions: Mapping[str, np.ndarray] | None = None
+                   ) -> dict[str, dict[str, float]]:
+    """How sure A2B's attack F1 is above each baseline on ``takes`` (one piece) -> rows.
+
+    Rows: :data:`A2B_ROW`; :data:`MEAN_POSE_ROW`; A2B fed each take of ``others`` (its
+    features cut/tiled to the length; row ``"A2B, audio of <name>"``), and all of them pooled
+    (their counts averaged) when there are several; :data:`TIME_SHIFT_ROW` (counts pooled over
+    :func:`shift_offsets`). Columns :data:`ATTACK_F1_COLUMNS`: the row's attack F1, A2B's F1
+    minus it, the 95 % interval of that difference and the share of draws with A2B above, from
+    :func:`models.metrics.paired_bootstrap_f1` over blocks of
+    :data:`models.metrics.ATTACK_BLOCK_FRAMES` frames of every take. ``predictions`` (take
+    name -> (T, 15, 3)) are A2B's on ``takes``, predicted when not given.
+    """
+    if not takes:
+        raise DatasetError("no takes to evaluate")
+    pieces = {t.piece for t in takes}
+    if any(o.piece in pieces for o in others):
+        raise DatasetError("an 'other piece' take is of the evaluated piece")
+    counts: dict[str, list[np.ndarray]] = {A2B_ROW: [], MEAN_POSE_ROW: []}
+    for other in others:
+        counts[f"A2B, audio of {other.name}"] = []
+    pooled = f"A2B, other pieces' audio, {len(others)} pooled"
+    if len(others) > 1:
+        counts[pooled] = []
+    counts[TIME_SHIFT_ROW] = []
+    for take in takes:
+        gt = validate_joints(take.joints)
+        T = len(gt)
+        pred = (predictions[take.name] if predictions is not None
+                else model.predict(take.features))
+        counts[A2B_ROW].append(attack_counts(pred, gt))
+        counts[MEAN_POSE_ROW].append(attack_counts(mean_pose(model, T), gt))
+        swapped = [attack_counts(model.predict(fit_length(o.features, T)), gt) for o in others]
+        for other, c in zip(others, swapped):
+            counts[f"A2B, audio of {other.name}"].append(c)
+        if len(others) > 1:
+            counts[pooled].append(np.mean(swapped, axis=0))
+        counts[TIME_SHIFT_ROW].append(
+            np.mean([attack_counts(np.roll(pred, k, axis=0), gt) for k in shift_offsets(T)],
+                    axis=0))
+    blocks = {row: np.concatenate(items, axis=0) for row, items in counts.items()}
+    rows = {}
+    for row, c in blocks.items():
+        values = {"attack F1": float(f1_from_counts(c.sum(0)))}
+        if row != A2B_ROW:
+            test = paired_bootstrap_f1(blocks[A2B_ROW], c)
+            values.update({"A2B minus this": test["difference"], "95% low": test["low"],
+                           "95% high": test["high"], "share A2B above": test["share_above"]})
+        rows[row] = values
+    return rows
+
+
 def labelled(rows: Mapping[str, Mapping[str, float]],
              columns: Sequence[tuple[str, str]] = A2B_COLUMNS) -> dict[str, dict[str, float]]:
     """Rows keyed by metric -> rows keyed by column name, in column order."""
@@ -459,12 +518,11 @@ def figure_one(skeletons: Mapping[str, np.ndarray], path: str | os.PathLike, *,
 
 
 __all__ = [
-    "A2B_COLUMNS", "A2B_ROW", "BOW_CHANGE_ROW", "BOW_CHANGE_SHIFT_ROW", "BOW_CHANGE_THRESHOLD",
-    "GROUND_TRUTH_ROW", "HEAD_STROKES_ROW", "HEAD_STROKES_SHIFT_ROW", "MEAN_POSE_ROW",
-    "OTHER_AUDIO_ROW", "STROKE_CENTRING_FRAMES", "STROKE_STEP_M", "WRIST_ROW",
-    "WRIST_SHIFT_ROW",
-    "TIME_SHIFT_ROW", "TIME_SHIFTS", "Take", "time_shifted_metrics",
-    "a2b_rows", "bow_change_rows", "figure_one", "fit_length", "ground_truth_row",
-    "keyframe_indices", "labelled", "mean_pose", "peak_frames", "pick_other",
-    "plot_right_wrist", "refiner_rows", "shift_offsets", "strokes_on", "wrist_timing_rows", "write_table",
+    "A2B_COLUMNS", "A2B_ROW", "ATTACK_F1_COLUMNS", "BOW_CHANGE_ROW", "BOW_CHANGE_SHIFT_ROW",
+    "BOW_CHANGE_THRESHOLD", "GROUND_TRUTH_ROW", "HEAD_STROKES_ROW", "HEAD_STROKES_SHIFT_ROW",
+    "MEAN_POSE_ROW", "OTHER_AUDIO_ROW", "STROKE_CENTRING_FRAMES", "STROKE_STEP_M", "TIME_SHIFTS",
+    "TIME_SHIFT_ROW", "Take", "WRIST_ROW", "WRIST_SHIFT_ROW", "a2b_rows", "attack_f1_rows",
+    "bow_change_rows", "figure_one", "fit_length", "ground_truth_row", "keyframe_indices",
+    "labelled", "mean_pose", "peak_frames", "pick_other", "plot_right_wrist", "refiner_rows",
+    "shift_offsets", "strokes_on", "time_shifted_metrics", "wrist_timing_rows", "write_table",
 ]

@@ -1,6 +1,7 @@
 """``violinist evaluate``: score A2B on a held-out piece (against the mean pose and against A2B
-fed another piece's audio), and the bowing-arm refiners on its A2B motion; writes Markdown +
-JSON tables, the right-wrist plot and the Figure-1 render, and prints the tables."""
+fed another piece's audio), how sure its bowing-attack F1 is above each baseline, and the
+bowing-arm refiners on its A2B motion; writes Markdown + JSON tables, the right-wrist plot and
+the Figure-1 render, and prints the tables."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ DEFAULT_OUT = Path("out/evaluate")
 A2B_STEM = "a2b"
 REFINER_STEM = "refiners"
 BOW_CHANGE_STEM = "bow_changes"
+ATTACK_F1_STEM = "attack_f1"
 WRIST_PLOT = "right_wrist.png"
 FIGURE = "figure1.png"
 
@@ -30,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the table is left out when the file is absent)")
     parser.add_argument("--no-refiners", action="store_true",
                         help="leave out the refiner table and the Figure-1 render")
+    parser.add_argument("--other-data", type=Path, action="append", default=[], metavar="DIR",
+                        help="a further dataset folder whose takes A2B is also fed as other "
+                             "pieces' audio in the attack-F1 table (repeatable)")
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
                         help="feature cache folder (default: the one train a2b uses)")
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
@@ -74,6 +79,34 @@ def _bow_change_table(model, held, predictions, out: Path, meta: dict) -> list[P
     return [out / f"{BOW_CHANGE_STEM}.md", out / f"{BOW_CHANGE_STEM}.json"]
 
 
+def _attack_f1_table(model, held, takes, args, cache, predictions, meta: dict) -> list[Path]:
+    """The attack-F1 significance table (printed and written): A2B against the mean pose,
+    every other piece's audio of ``--data`` and ``--other-data``, and its own shifted motion;
+    returns the files written."""
+    from models.errors import DatasetError
+    from models.metrics import ATTACK_BLOCK_FRAMES, BOOTSTRAP_RESAMPLES, format_table
+    from violinist import evaluation as ev
+
+    piece = held[0].piece
+    others = [t for t in takes if t.piece != piece]
+    for folder in args.other_data:
+        extra, _ = load_takes(folder, cache)
+        same = sorted({t.name for t in extra if t.piece == piece})
+        if same:
+            raise DatasetError(f"--other-data {folder} holds takes of the evaluated piece "
+                               f"{piece!r}: {', '.join(same)}")
+        others += extra
+    rows = ev.attack_f1_rows(model, held, others, predictions)
+    ev.write_table(rows, args.out, ATTACK_F1_STEM,
+                   {**meta, "other_takes": [t.name for t in others],
+                    "block_frames": ATTACK_BLOCK_FRAMES, "resamples": BOOTSTRAP_RESAMPLES,
+                    "other_data": [str(f) for f in args.other_data]})
+    print(f"\nAttack F1, A2B against each baseline (paired bootstrap over "
+          f"{ATTACK_BLOCK_FRAMES}-frame blocks, {BOOTSTRAP_RESAMPLES} draws)")
+    print(format_table(rows))
+    return [args.out / f"{ATTACK_F1_STEM}.md", args.out / f"{ATTACK_F1_STEM}.json"]
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -116,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(table))
 
     written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
+    written += _attack_f1_table(model, held, takes, args, cache, predictions, meta)
     if model.bow_change_head is not None:
         written += _bow_change_table(model, held, predictions, args.out, meta)
     if not args.no_refiners:
