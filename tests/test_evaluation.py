@@ -159,6 +159,9 @@ def test_attack_f1_rows_test_a2b_against_every_baseline():
     one = ev.attack_f1_rows(model.model, held, others[:1], given)
     assert list(one) == [ev.A2B_ROW, ev.MEAN_POSE_ROW, "A2B, audio of o-1", ev.TIME_SHIFT_ROW]
     assert one["A2B, audio of o-1"] == rows["A2B, audio of o-1"]
+    twice = ev.attack_f1_rows(model.model, held, [others[0], others[0]], given)
+    assert "A2B, audio of o-1 (2)" in twice
+    assert twice["A2B, audio of o-1 (2)"] == twice["A2B, audio of o-1"] == one["A2B, audio of o-1"]
     with pytest.raises(ViolinistError, match="evaluated piece"):
         ev.attack_f1_rows(model, held, [held[0]])
 

@@ -297,7 +297,8 @@ def attack_f1_rows(model: A2BModel, takes: Sequence[Take], others: Sequence[Take
     """How sure A2B's attack F1 is above each baseline on ``takes`` (one piece) -> rows.
 
     Rows: :data:`A2B_ROW`; :data:`MEAN_POSE_ROW`; A2B fed each take of ``others`` (its
-    features cut/tiled to the length; row ``"A2B, audio of <name>"``), and all of them pooled
+    features cut/tiled to the length; row ``"A2B, audio of <name>"``, numbered ``" (2)"`` and on
+    when names repeat), and all of them pooled
     (their counts averaged) when there are several; :data:`TIME_SHIFT_ROW` (counts pooled over
     :func:`shift_offsets`). Columns :data:`ATTACK_F1_COLUMNS`: the row's attack F1, A2B's F1
     minus it, the 95 % interval of that difference and the share of draws with A2B above, from
@@ -311,8 +312,14 @@ def attack_f1_rows(model: A2BModel, takes: Sequence[Take], others: Sequence[Take
     if any(o.piece in pieces for o in others):
         raise DatasetError("an 'other piece' take is of the evaluated piece")
     counts: dict[str, list[np.ndarray]] = {A2B_ROW: [], MEAN_POSE_ROW: []}
+    labels = []  # one row per other take, numbered where two takes share a name
     for other in others:
-        counts[f"A2B, audio of {other.name}"] = []
+        label, k = f"A2B, audio of {other.name}", 1
+        while label in counts:
+            k += 1
+            label = f"A2B, audio of {other.name} ({k})"
+        labels.append(label)
+        counts[label] = []
     pooled = f"A2B, other pieces' audio, {len(others)} pooled"
     if len(others) > 1:
         counts[pooled] = []
@@ -325,8 +332,8 @@ def attack_f1_rows(model: A2BModel, takes: Sequence[Take], others: Sequence[Take
         counts[A2B_ROW].append(attack_counts(pred, gt))
         counts[MEAN_POSE_ROW].append(attack_counts(mean_pose(model, T), gt))
         swapped = [attack_counts(model.predict(fit_length(o.features, T)), gt) for o in others]
-        for other, c in zip(others, swapped):
-            counts[f"A2B, audio of {other.name}"].append(c)
+        for label, c in zip(labels, swapped):
+            counts[label].append(c)
         if len(others) > 1:
             counts[pooled].append(np.mean(swapped, axis=0))
         counts[TIME_SHIFT_ROW].append(
