@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -208,7 +207,7 @@ def test_write_wav_round_trip_and_atomic(tmp_path):
 
 
 @pytest.mark.slow
-def test_three_minutes_of_dense_notes_in_under_ten_seconds():
+def test_three_minutes_of_dense_notes_synthesize_whole_and_finite():
     rng = np.random.default_rng(0)
     step = 0.125  # sixteenths at 120 quarter notes per minute, a double stop every other note
     notes = []
@@ -217,7 +216,6 @@ def test_three_minutes_of_dense_notes_in_under_ten_seconds():
         notes.append(Note(i * step, (i + 1) * step, pitch, int(rng.integers(30, 127))))
         if i % 2 == 0:
             notes.append(Note(i * step, (i + 1) * step, pitch + 7))
-    start = time.perf_counter()
-    audio = synthesize(notes)
-    assert time.perf_counter() - start < 10.0
+    audio = synthesize(notes)  # its speed is `make bench`'s business, not a test's
     assert audio.size / SAMPLE_RATE > 180.0
+    assert np.all(np.isfinite(audio)) and 0.0 < np.abs(audio).max() <= 1.0
