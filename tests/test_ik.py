@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -122,13 +121,17 @@ def test_track_sites_follows_a_smooth_path(violinist: Violinist) -> None:
     assert step < np.radians(10)
 
 
-def test_track_sites_is_fast_for_one_arm(violinist: Violinist) -> None:
+def test_track_sites_moves_only_the_given_joints(violinist: Violinist) -> None:
+    # (Its speed is measured by `make bench`'s performer and refine rows, not by a test.)
     frames = 300
     path = _circle_path(violinist, frames)
-    start = time.perf_counter()
-    track_sites(violinist.model, {"right_wrist": path}, RIGHT_ARM_JOINTS, violinist.home_qpos())
-    rate = frames / (time.perf_counter() - start)
-    assert rate > 300, f"{rate:.0f} frames/s"
+    home = violinist.home_qpos()
+    qpos = track_sites(violinist.model, {"right_wrist": path}, RIGHT_ARM_JOINTS, home)
+    assert qpos.shape == (frames, violinist.model.nq)
+    others = np.setdiff1d(np.arange(violinist.model.nq),
+                          violinist.qpos_addresses(RIGHT_ARM_JOINTS))
+    np.testing.assert_array_equal(qpos[:, others], np.broadcast_to(home[others], (frames,
+                                                                                   len(others))))
 
 
 def test_retarget_recovers_a_pose_read_from_the_body(violinist: Violinist) -> None:
