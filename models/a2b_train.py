@@ -133,15 +133,13 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.pca_variance must be in (0, 1], got {self.pca_variance}")
         if self.learning_rate <= 0 or self.max_grad_norm <= 0:
             raise ValueError("TrainConfig.learning_rate and max_grad_norm must be > 0")
-        if not math.isfinite(self.wrist_velocity_weight) or self.wrist_velocity_weight < 0:
-            raise ValueError("TrainConfig.wrist_velocity_weight must be >= 0, got "
-                             f"{self.wrist_velocity_weight}")
+        for name in ("wrist_velocity_weight", "bow_change_weight"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"TrainConfig.{name} must be >= 0, got {value}")
         if self.wrist_velocity_window < 2:
             raise ValueError("TrainConfig.wrist_velocity_window must be >= 2 frames, got "
                              f"{self.wrist_velocity_window}")
-        if not math.isfinite(self.bow_change_weight) or self.bow_change_weight < 0:
-            raise ValueError("TrainConfig.bow_change_weight must be >= 0, got "
-                             f"{self.bow_change_weight}")
         if self.bow_change_spread < 0:
             raise ValueError("TrainConfig.bow_change_spread must be >= 0 frames, got "
                              f"{self.bow_change_spread}")

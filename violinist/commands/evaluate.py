@@ -79,7 +79,8 @@ def _bow_change_table(model, held, predictions, out: Path, meta: dict) -> list[P
     return [out / f"{BOW_CHANGE_STEM}.md", out / f"{BOW_CHANGE_STEM}.json"]
 
 
-def _attack_f1_table(model, held, takes, args, cache, predictions, meta: dict) -> list[Path]:
+def _attack_f1_table(model, held, takes, other_data: list[Path], cache: Path, predictions,
+                     out: Path, meta: dict) -> list[Path]:
     """The attack-F1 significance table (printed and written): A2B against the mean pose,
     every other piece's audio of ``--data`` and ``--other-data``, and its own shifted motion;
     returns the files written."""
@@ -89,7 +90,7 @@ def _attack_f1_table(model, held, takes, args, cache, predictions, meta: dict) -
 
     piece = held[0].piece
     others = [t for t in takes if t.piece != piece]
-    for folder in args.other_data:
+    for folder in other_data:
         extra, _ = load_takes(folder, cache)
         same = sorted({t.name for t in extra if t.piece == piece})
         if same:
@@ -97,14 +98,14 @@ def _attack_f1_table(model, held, takes, args, cache, predictions, meta: dict) -
                                f"{piece!r}: {', '.join(same)}")
         others += extra
     rows = ev.attack_f1_rows(model, held, others, predictions)
-    ev.write_table(rows, args.out, ATTACK_F1_STEM,
+    ev.write_table(rows, out, ATTACK_F1_STEM,
                    {**meta, "other_takes": [t.name for t in others],
                     "block_frames": ATTACK_BLOCK_FRAMES, "resamples": BOOTSTRAP_RESAMPLES,
-                    "other_data": [str(f) for f in args.other_data]})
+                    "other_data": [str(f) for f in other_data]})
     print(f"\nAttack F1, A2B against each baseline (paired bootstrap over "
           f"{ATTACK_BLOCK_FRAMES}-frame blocks, {BOOTSTRAP_RESAMPLES} draws)")
     print(format_table(rows))
-    return [args.out / f"{ATTACK_F1_STEM}.md", args.out / f"{ATTACK_F1_STEM}.json"]
+    return [out / f"{ATTACK_F1_STEM}.md", out / f"{ATTACK_F1_STEM}.json"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -149,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(table))
 
     written = [args.out / f"{A2B_STEM}.md", args.out / f"{A2B_STEM}.json", args.out / WRIST_PLOT]
-    written += _attack_f1_table(model, held, takes, args, cache, predictions, meta)
+    written += _attack_f1_table(model, held, takes, args.other_data, cache, predictions,
+                                args.out, meta)
     if model.bow_change_head is not None:
         written += _bow_change_table(model, held, predictions, args.out, meta)
     if not args.no_refiners:

@@ -167,6 +167,14 @@ def run(args: argparse.Namespace) -> int:
             raise DatasetError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.delay < 0:
         raise DatasetError(f"--delay must be >= 0 frames, got {args.delay}")
+    if not math.isfinite(args.wrist_velocity_weight) or args.wrist_velocity_weight < 0:
+        raise DatasetError(f"--wrist-velocity-weight must be >= 0, got "
+                           f"{args.wrist_velocity_weight}")
+    if not math.isfinite(args.bow_change_weight) or args.bow_change_weight < 0:
+        raise DatasetError(f"--bow-change-weight must be >= 0, got {args.bow_change_weight}")
+    if args.wrist_velocity_window < 2:
+        raise DatasetError(f"--wrist-velocity-window must be >= 2, got "
+                           f"{args.wrist_velocity_window}")
     for folder in args.data:
         if not folder.is_dir():
             raise DatasetError(f"no dataset folder at {folder}")
@@ -186,14 +194,6 @@ def run(args: argparse.Namespace) -> int:
                                   default_val=default_val)
     load_s = time.perf_counter() - started
 
-    if not math.isfinite(args.wrist_velocity_weight) or args.wrist_velocity_weight < 0:
-        raise DatasetError(f"--wrist-velocity-weight must be >= 0, got "
-                           f"{args.wrist_velocity_weight}")
-    if not math.isfinite(args.bow_change_weight) or args.bow_change_weight < 0:
-        raise DatasetError(f"--bow-change-weight must be >= 0, got {args.bow_change_weight}")
-    if args.wrist_velocity_window < 2:
-        raise DatasetError(f"--wrist-velocity-window must be >= 2, got "
-                           f"{args.wrist_velocity_window}")
     config = TrainConfig(net=A2BConfig(hidden=args.hidden, delay=args.delay),
                          max_epochs=args.epochs,
                          patience=args.patience, seed=args.seed,
