@@ -48,6 +48,8 @@ LEFT_FINGER_JOINTS: tuple[tuple[str, ...], ...] = tuple(
 """The joints of finger 1..4, per finger."""
 LEFT_FINGER_TIPS: tuple[str, ...] = tuple(f"left_{finger}_tip" for finger in LEFT_FINGERS)
 """Fingertip sites of finger 1..4 (the pad that stops the string)."""
+LEFT_THUMB_JOINTS: tuple[str, ...] = ("l_thumb_cmc", "l_thumb_mcp", "l_thumb_ip")
+"""The left thumb's joints, from the wrist out."""
 
 GEOM_PARTS: tuple[str, ...] = ("torso", "left_arm", "right_arm", "bow", "violin", "string")
 """Prefixes of geom names: every geom's name starts with its part (``right_arm_forearm``)."""

@@ -87,6 +87,7 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
               joints: Sequence[str] = HAND_JOINTS,
               mocap: np.ndarray | None = None,
               strings: np.ndarray | None = None,
+              double_stops: np.ndarray | None = None,
               clearance: Clearance | None = None,
               arm_joints: Sequence[str] = ARM_JOINTS) -> BowPlacement:
     """Place the bow on a string in every frame of ``qpos`` (T, nq); other joints unchanged,
@@ -95,12 +96,16 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     ``mocap`` (T, nmocap, 7), position + quaternion per frame, for models whose arm hangs
     from a mocap mount. ``strings`` (T,) int, the planned string per frame (index 0-3 into
     ``violinist.models.music.STRINGS``; -1 where nothing is planned: there the nearest string is
-    bowed, with hysteresis, as without a plan). ``clearance`` (default
+    bowed, with hysteresis, as without a plan). ``double_stops`` (T,) bool, with ``strings``:
+    the frames whose plan bows its string and the next one together; there the hair goes
+    through the two strings' double-stop contact point along their bowing frame's direction
+    (:func:`violinist.sim.bow.bowing_frame`), so it touches both. ``clearance`` (default
     :func:`placement_clearance` of ``joints`` and ``arm_joints``) keeps the geoms they move out
     of the others: where the hair on the string leaves one inside, the placement goes on with the
     clearance rows, first with ``joints`` alone, then (where that is not enough) with
     ``arm_joints`` too (those of them the model has: the elbow rises, the shoulder turns), for
-    that frame only. Each frame starts from the previous frame's hand joints. Raises
+    that frame only. Each frame starts from the previous frame's hand joints (after a double
+    stop, from its own: the hand's roll across two strings is not carried to one). Raises
     BowPlacementError for poses or mocap of the wrong shape, a model without ``joints``, or a
     plan of the wrong shape or values.
     """
@@ -112,6 +117,7 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                                 f"{np.shape(mocap)}")
     T = len(qpos)
     plan = _planned_strings(strings, T)
+    double = _planned_double_stops(double_stops, plan)
     data = mujoco.MjData(model)
     extra = [j for j in arm_joints if j not in joints and mujoco.mj_name2id(
         model, mujoco.mjtObj.mjOBJ_JOINT, j) >= 0]
@@ -125,13 +131,14 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     bowed = np.zeros(T, dtype=np.int64)
     gaps = np.zeros(T)
     violin = named_id(model, mujoco.mjtObj.mjOBJ_BODY, "violin", BowPlacementError)
-    points_local, along_local = _string_frames(model, qpos[0], bridge_distance, violin, mocap)
+    points_local, along_local, pair_local = _string_frames(model, qpos[0], bridge_distance,
+                                                           violin, mocap)
     current = -1
     hand = None
     for t in range(T):
         data.qpos[:] = qpos[t]
-        if hand is not None:
-            data.qpos[qadr] = hand
+        if hand is not None and not (t > 0 and double[t - 1]):
+            data.qpos[qadr] = hand  # after a double stop, from the pose's own hand
         if mocap is not None:
             data.mocap_pos[:] = mocap[t, :, :3]
             data.mocap_quat[:] = mocap[t, :, 3:]
@@ -145,13 +152,18 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                                      current)
         point = points[current]
         along = rot @ along_local[current]
+        normal = None
+        if double[t]:
+            pair_point, pair_along, pair_normal = pair_local[current]
+            point = data.xpos[violin] + rot @ pair_point
+            along, normal = rot @ pair_along, rot @ pair_normal
         # The hair onto the string first; only where that leaves the bow or the hand nearer
         # than the margin to something, on from there with the clearance rows (near the
         # solution their normals are those of the final pose, not of a pose passed on the
         # way): the hand's joints, then the arm's from the best pose so far, from the first
         # one (with small and with larger steps) and from where the last frame left the arm;
         # the pose that leaves least inside is kept.
-        hand_solver.solve(data, point, along, with_clearance=False)
+        hand_solver.solve(data, point, along, with_clearance=False, normal=normal)
         worst = hand_solver.worst_deficit(data)
         if worst > 0.0:
             start = data.qpos.copy()
@@ -167,7 +179,8 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                     continue
                 data.qpos[:] = best if origin is None else origin
                 mujoco.mj_kinematics(model, data)
-                solver.solve(data, point, along, with_clearance=True, max_step=max_step)
+                solver.solve(data, point, along, with_clearance=True, max_step=max_step,
+                             normal=normal)
                 now = solver.worst_deficit(data)
                 if now < worst:
                     worst, best = now, data.qpos.copy()
@@ -211,9 +224,11 @@ class _Solver:
         return float(deficit.max()) if len(deficit) else 0.0
 
     def solve(self, data: mujoco.MjData, point: np.ndarray, along: np.ndarray, *,
-              with_clearance: bool, max_step: float = MAX_STEP_RAD) -> None:
+              with_clearance: bool, max_step: float = MAX_STEP_RAD,
+              normal: np.ndarray | None = None) -> None:
         """Iterate in place on ``data.qpos`` (kinematics kept current); with the clearance
-        rows, each step at most ``max_step`` rad."""
+        rows, each step at most ``max_step`` rad. ``normal`` (a double stop's bowing-frame
+        normal), when given, also turns the hair square to it, across both strings."""
         model, dadr = self.model, self.dadr
         for _ in range(CLEARANCE_ITERATIONS if with_clearance else MAX_ITERATIONS):
             h0, h1 = data.site_xpos[self.frog], data.site_xpos[self.tip]
@@ -223,19 +238,24 @@ class _Solver:
             near = h0 + u * axis
             cosine = float(axis @ along) / length
             residual = np.append(point - near, -ANGLE_WEIGHT_M * cosine)
+            tilt = 0.0 if normal is None else float(axis @ normal) / length
+            if normal is not None:
+                residual = np.append(residual, -ANGLE_WEIGHT_M * tilt)
             mujoco.mj_comPos(model, data)  # mj_jac reads the com-based frames
             rows, deficit = (self.clear.rows(data) if with_clearance
                              else (self.no_rows, np.zeros(0)))
             if (residual[:3] @ residual[:3] < TOLERANCE_M**2 and abs(cosine) < 0.05
-                    and len(deficit) == 0):
+                    and abs(tilt) < 0.01 and len(deficit) == 0):
                 break
             mujoco.mj_jac(model, data, self.jacp, self.jacr, near, self.bow_body)
             # Both hair ends ride on the bow: d(tip - frog) = omega x (tip - frog).
             w = self.jacr[:, dadr]
             d_axis = np.stack([w[1] * axis[2] - w[2] * axis[1], w[2] * axis[0] - w[0] * axis[2],
                                w[0] * axis[1] - w[1] * axis[0]])
-            jac = np.vstack([self.jacp[:, dadr], ANGLE_WEIGHT_M * (along @ d_axis) / length,
-                             rows])
+            turn = [ANGLE_WEIGHT_M * (along @ d_axis) / length]
+            if normal is not None:
+                turn.append(ANGLE_WEIGHT_M * (normal @ d_axis) / length)
+            jac = np.vstack([self.jacp[:, dadr], *turn, rows])
             residual = np.concatenate([residual, deficit])
             step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(len(residual)),
                                            residual)
@@ -269,6 +289,17 @@ def placement_clearance(model: mujoco.MjModel, joints: Sequence[str] = HAND_JOIN
     return Clearance(pairs=tuple(pairs), margin_m=margin_m, weight=weight)
 
 
+def _planned_double_stops(double_stops: np.ndarray | None, plan: np.ndarray) -> np.ndarray:
+    """(T,) bool: the frames whose plan bows its string and the next one (all False without
+    a plan of double stops; never on the E string, which has no next one)."""
+    if double_stops is None:
+        return np.zeros(len(plan), dtype=bool)
+    double = np.asarray(double_stops)
+    if double.shape != plan.shape:
+        raise BowPlacementError(f"the double stops must be ({len(plan)},), got {double.shape}")
+    return double.astype(bool) & (plan >= 0) & (plan < len(STRINGS) - 1)
+
+
 def _planned_strings(strings: np.ndarray | None, frames: int) -> np.ndarray:
     """The per-frame plan as (T,) int64 in -1..3 (all -1 when there is none)."""
     if strings is None:
@@ -283,9 +314,12 @@ def _planned_strings(strings: np.ndarray | None, frames: int) -> np.ndarray:
 
 
 def _string_frames(model: mujoco.MjModel, qpos0: np.ndarray, bridge_distance: float,
-                   violin: int, mocap: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                   violin: int, mocap: np.ndarray | None
+                   ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, ...]]]:
     """Each string's sounding point (4, 3) and nut-ward direction (4, 3) in the violin's
-    frame: fixed to the violin, so computed once and moved with it every frame."""
+    frame, and for each pair of neighbouring strings (G-D, D-A, A-E, by the lower one's index)
+    its double-stop contact point (from the violin's origin), the two directions' mean and
+    its bowing frame's normal: fixed to the violin, so computed once and moved with it."""
     data = mujoco.MjData(model)
     data.qpos[:] = qpos0
     if mocap is not None:
@@ -299,7 +333,13 @@ def _string_frames(model: mujoco.MjModel, qpos0: np.ndarray, bridge_distance: fl
         nut, bridge = segments[name]
         points.append(bowing_frame(model, data, (name,), bridge_distance)[0])
         along.append((nut - bridge) / np.linalg.norm(nut - bridge))
-    return (np.array(points) - origin) @ rot, np.array(along) @ rot
+    pairs = []
+    for k in range(len(STRINGS) - 1):
+        contact, _, normal = bowing_frame(model, data, STRINGS[k:k + 2], bridge_distance)
+        mean = along[k] + along[k + 1]
+        pairs.append(((contact - origin) @ rot, (mean / np.linalg.norm(mean)) @ rot,
+                      normal @ rot))
+    return (np.array(points) - origin) @ rot, np.array(along) @ rot, pairs
 
 
 def _choose_string(points: np.ndarray, h0: np.ndarray, h1: np.ndarray, current: int) -> int:

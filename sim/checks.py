@@ -40,14 +40,9 @@ INTENDED_CONTACTS: tuple[tuple[str, str], ...] = (
 )
 """Geom-name prefix pairs whose overlap is part of playing, not a penetration (hair on the
 strings is not among the collision geoms at all)."""
-DIGIT_PARTS: tuple[str, ...] = ("right_arm",)
+DIGIT_PARTS: tuple[str, ...] = ("right_arm", "left_arm")
 """The hands (geom parts) whose finger and thumb phalanges the penetration check counts by
-default (:func:`penetration_pairs`): the right hand's, which hold the bow. The left hand's
-are not counted yet: measured with ``digit_parts=("right_arm", "left_arm")`` they pass
-through the fingerboard's treble edge (the hand sits under the neck on the E side and the
-fingers reach over that edge too low) and, in high positions, the thumb and the ring and
-little fingers' bases through the upper bout, in most frames of every shared recording;
-the left arm's and the fingers' IK do not yet keep them clear."""
+default (:func:`penetration_pairs`): both, the bow hand's and the stopping hand's."""
 PAD_COMPRESSION_M = 0.003
 """Metres a left-hand finger or thumb phalanx may overlap the fingerboard or the neck before
 the overlap counts (:data:`PAD_CONTACTS`).

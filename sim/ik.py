@@ -49,19 +49,32 @@ class IKError(ViolinistError):
 @dataclass(frozen=True)
 class Clearance:
     """Geoms the IK keeps apart: ``pairs`` of (moving geom, obstacle geom) names, at least
-    ``margin_m`` metres apart. A pair nearer than the margin adds a row to the least squares
-    that pushes the moving geom's nearest point away along the pair's normal, weighted by
-    ``weight`` against the sites' (m of distance deficit worth a metre of site error)."""
+    ``margin_m`` metres apart, less the pair's entry of ``allowances_m`` where given (metres
+    of overlap that pair may have: flesh pressed on wood). A pair nearer than that adds a row
+    to the least squares that pushes the moving geom's nearest point away along the pair's
+    normal, weighted by ``weight`` against the sites' (m of distance deficit worth a metre
+    of site error)."""
 
     pairs: tuple[tuple[str, str], ...]
     margin_m: float = 0.01
     weight: float = 1.0
+    allowances_m: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
             raise IKError(f"clearance margin must be >= 0 m, got {self.margin_m}")
         if not (math.isfinite(self.weight) and self.weight > 0):
             raise IKError(f"clearance weight must be > 0, got {self.weight}")
+        if self.allowances_m and len(self.allowances_m) != len(self.pairs):
+            raise IKError(f"{len(self.allowances_m)} clearance allowances for "
+                          f"{len(self.pairs)} pairs")
+        if not all(math.isfinite(a) and a >= 0 for a in self.allowances_m):
+            raise IKError("clearance allowances must be finite and >= 0 m")
+
+    def thresholds(self) -> np.ndarray:
+        """(P,) metres: each pair's least distance (the margin less its allowance)."""
+        allowances = np.asarray(self.allowances_m or np.zeros(len(self.pairs)), dtype=float)
+        return self.margin_m - allowances
 
 
 @dataclass(frozen=True)
@@ -83,32 +96,37 @@ class ClearanceRows:
         self.pairs = np.array([[_id(model, mujoco.mjtObj.mjOBJ_GEOM, a),
                                 _id(model, mujoco.mjtObj.mjOBJ_GEOM, b)]
                                for a, b in clearance.pairs], dtype=int).reshape(-1, 2)
+        self.thresholds = clearance.thresholds()
         self._jac = np.zeros((3, model.nv))
         self._fromto = np.zeros(6)
 
     def rows(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Rows (K, n) and residuals (K,) of the pairs nearer than the margin (weighted), in
-        ``data``'s kinematics (mj_kinematics and mj_comPos run). K is 0 when all are clear."""
+        """Rows (K, n) and residuals (K,) of the pairs nearer than their thresholds
+        (weighted), in ``data``'s kinematics (mj_kinematics and mj_comPos run). K is 0 when
+        all are clear."""
         n = len(self.dadr)
         if len(self.pairs) == 0:
             return np.zeros((0, n)), np.zeros(0)
-        model, margin = self.model, self.clearance.margin_m
+        model = self.model
         centres, rbound = data.geom_xpos, model.geom_rbound
         g1, g2 = self.pairs[:, 0], self.pairs[:, 1]
         gap = np.linalg.norm(centres[g1] - centres[g2], axis=1)
-        near = self.pairs[gap < rbound[g1] + rbound[g2] + margin]
+        near = np.flatnonzero(gap < rbound[g1] + rbound[g2] + np.maximum(self.thresholds, 0.0))
         rows, residuals = [], []
         scale = math.sqrt(self.clearance.weight)
-        for a, b in near:
-            dist = mujoco.mj_geomDistance(model, data, int(a), int(b), margin, self._fromto)
-            if dist >= margin:
+        for k in near:
+            a, b = self.pairs[k]
+            least = float(self.thresholds[k])
+            dist = mujoco.mj_geomDistance(model, data, int(a), int(b), max(least, 1e-4),
+                                          self._fromto)
+            if dist >= least:
                 continue
             p1, p2 = self._fromto[:3].copy(), self._fromto[3:]
             normal = (p2 - p1) / dist if abs(dist) > 1e-9 else centres[b] - centres[a]
             normal = normal / max(float(np.linalg.norm(normal)), 1e-12)  # from a toward b
             mujoco.mj_jac(model, data, self._jac, None, p1, int(model.geom_bodyid[a]))
             rows.append(-scale * (normal @ self._jac[:, self.dadr]))
-            residuals.append(scale * (margin - dist))
+            residuals.append(scale * (least - dist))
         if not rows:
             return np.zeros((0, n)), np.zeros(0)
         return np.array(rows), np.array(residuals)
@@ -244,13 +262,16 @@ def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
                 damping: float = 1e-3,
                 weights: Mapping[str, float] | None = None,
                 clearance: Clearance | None = None,
-                base: np.ndarray | None = None) -> np.ndarray:
+                base: np.ndarray | None = None,
+                frame_weights: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
     """Follow site trajectories ``targets[site]`` (T, 3) metres frame by frame.
 
     Each frame starts from the previous frame's solution (the first from ``qpos0``) and runs
     at most ``steps_per_frame`` iterations; ``clearance`` keeps its geom pairs apart (see
     :class:`Clearance`). ``base`` (T, nq), when given, sets every joint that is not moved at
-    each frame (e.g. the fingers' IK on an arm's track). Returns poses (T, nq).
+    each frame (e.g. the fingers' IK on an arm's track). ``frame_weights`` (per site, (T,)
+    values > 0, 1 where a site is not named) multiply ``weights`` frame by frame: a site that
+    matters in some frames only. Returns poses (T, nq).
     """
     sites = list(targets)
     problem = _Problem(model, sites, joints, weights, clearance)
@@ -269,12 +290,28 @@ def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
         if base.shape != (T, model.nq):
             raise IKError(f"base poses must have shape ({T}, {model.nq}), got {base.shape}")
         fixed = np.setdiff1d(np.arange(model.nq), problem.qadr)
+    row_weights = None
+    if frame_weights is not None:
+        unknown = set(frame_weights) - set(sites)
+        if unknown:
+            raise IKError(f"frame weights for sites that have no target: {sorted(unknown)}")
+        factor = np.ones((T, len(sites)))
+        for k, s in enumerate(sites):
+            if s in frame_weights:
+                factor[:, k] = np.asarray(frame_weights[s], dtype=np.float64).reshape(-1)[:T]
+                if np.asarray(frame_weights[s]).size != T:
+                    raise IKError(f"frame weights for {s!r} must have shape ({T},)")
+        if not np.all(np.isfinite(factor)) or np.any(factor <= 0):
+            raise IKError("frame weights must be finite and > 0")
+        row_weights = problem.row_weight[None, :] * np.repeat(np.sqrt(factor), 3, axis=1)
     data = mujoco.MjData(model)
     data.qpos[:] = _check_qpos(model, qpos0)
     out = np.empty((T, model.nq))
     for t in range(T):
         if base is not None:
             data.qpos[fixed] = base[t, fixed]
+        if row_weights is not None:
+            problem.row_weight = row_weights[t]
         problem.step(data, goal[t], damping, first_frame_steps if t == 0 else steps_per_frame,
                      tol)
         out[t] = data.qpos

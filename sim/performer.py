@@ -25,24 +25,30 @@ this module holds the performer's style and the performing.
    (see :func:`bow_lift_profile`) the hair rises :attr:`PerformerStyle.bow_lift_m` off the
    strings along its normal, and after the last stroke the lifted bow is carried to mid-bow
    (:func:`bow_positions`).
-3. **Left hand.** The hand is placed by the plan's position: the left arm's IK puts the
-   fingertips, curled as :data:`violinist.sim.performer_setup.HAND_CURL_DEG`, on the string
-   at the position's notes (a stopping finger's target moving to its note as it settles).
-   Then IK on each finger's four joints, on the arm's pose of that frame: the plan's finger
-   (and a double stop's second finger) lies with its tip (site ``left_<finger>_tip``) on the
-   string's surface at the plan's ``finger_position`` (with its glides and vibrato); the
-   other fingers rest :attr:`PerformerStyle.finger_lift_m` above the hand's string over their
-   own notes in the position, as all four do while an open string sounds.
-4. **Arms by IK.** :func:`violinist.sim.ik.track_sites` solves the right arm for the three bow sites
-   (weights :data:`violinist.sim.bow.BOW_TARGET_WEIGHTS`) and the left arm for the fingertips, each
-   frame warm-started from the previous one, inside the joint limits. The arms have more joints than
-   these targets fix (the elbow's swivel; the left hand's orientation), and warm-started IK
-   lets those free directions drift with the path taken. So each arm also follows weak
-   posture targets (elbow, and the left wrist) read from a :class:`PostureTable`: the arm's
-   poses over a grid of its task coordinates (string coordinate x bow position; string x
-   stopping place), solved once per body along fixed sweeps from the ``home`` pose. The same
-   bow or hand placement then always gives the same arm posture. Each arm reaches the first
-   frame from the home pose along an interpolated lead-in.
+3. **Left hand.** The hand is placed by the plan's position, read from the left arm's
+   :class:`PostureTable` (string coordinate x stopping place): there the arm, the four
+   fingers and the thumb were solved together, once per body, for the fingertips on the
+   string at the position's notes, the elbow drawn weakly under the violin
+   (:data:`violinist.sim.performer_setup.LEFT_ELBOW_AIM_M`) and the arm, the hand and its
+   phalanges kept clear of the violin (:func:`violinist.sim.performer_setup.left_hand_clearance`:
+   a pad may press its flesh on the fingerboard), so the knuckles stand beside the
+   fingerboard and the fingers arch over it. Each frame takes the thumb's joints from the
+   table (bilinear) and starts the arm's and fingers' IK from the table's pose: the plan's
+   finger (and a double stop's second finger) lies with its tip (site ``left_<finger>_tip``)
+   on the string's surface at the plan's ``finger_position`` (with its glides and vibrato);
+   the other fingers rest :attr:`PerformerStyle.finger_lift_m` above the hand's string over
+   their own notes in the position, as all four do while an open string sounds, with a
+   small weight (:data:`RESTING_TIP_WEIGHT`), so the arm turns the hand for the stopping
+   fingers; the table's elbow and wrist are weak posture targets; the clearance holds.
+4. **Right arm by IK.** :func:`violinist.sim.ik.track_sites` solves the right arm for the three
+   bow sites (weights :data:`violinist.sim.bow.BOW_TARGET_WEIGHTS`), each frame warm-started
+   from the previous one, inside the joint limits. The arm has more joints than these targets
+   fix (the elbow's swivel), and warm-started IK lets that free direction drift with the path
+   taken. So the arm also follows a weak elbow target read from a :class:`PostureTable`: the
+   arm's poses over a grid of string coordinate x bow position, solved once per body along
+   fixed sweeps from the ``home`` pose. The same bow placement then always gives the same
+   arm posture. Each arm reaches the first frame from the home pose along an interpolated
+   lead-in.
 5. **Torso.** The plan's sway (lateral bend, flex, twist) is added to the spine joints of the
    home pose and clamped into their ranges; the neck keeps the home posture (the chin stays on
    the chinrest).
@@ -72,13 +78,14 @@ from violinist.models.errors import PerformerError
 from violinist.models.music import FPS, STRINGS
 from violinist.models.notes import Note
 from violinist.models.skeleton import SkeletonSequence
-from violinist.sim.body import (LEFT_ARM_JOINTS, LEFT_FINGER_JOINTS, LEFT_FINGER_TIPS,
+from violinist.sim.body import (LEFT_ARM_JOINTS, LEFT_FINGER_TIPS, LEFT_THUMB_JOINTS,
                                 RIGHT_ARM_JOINTS, BodyScale, Violinist, load_model)
 from violinist.sim.bow import DEFAULT_BRIDGE_DISTANCE
 from violinist.sim.bowing_plan import BowingPlan, PlayingStyle, plan_bowing
 from violinist.sim.checks import kinematic_report
 from violinist.sim.ik import Clearance, track_sites
-from violinist.sim.performer_setup import PerformerSetup, performer_setup
+from violinist.sim.performer_setup import (FINGER_JOINTS, POSTURE_WEIGHT, PerformerSetup,
+                                          performer_setup)
 from violinist.sim.playing_paths import (bow_lift_profile, bow_positions, bow_string_coordinate,
                                          finger_lane, finger_paths, hand_places,
                                          within_frog_reach)
@@ -90,12 +97,15 @@ LEAD_IN_FRAMES = 40
 RIGHT_STEPS_PER_FRAME = 6
 """Right-arm IK iterations per frame (warm-started from the previous frame). The posture
 targets are never met exactly, so every frame runs them all."""
-LEFT_STEPS_PER_FRAME = 2
-"""Left-arm IK iterations per frame (the hand moves millimetres a frame)."""
-FINGER_STEPS_PER_FRAME = 4
-"""Finger IK iterations per frame (each finger's four joints, on the left arm's pose)."""
-FINGER_JOINTS: tuple[str, ...] = tuple(j for joints in LEFT_FINGER_JOINTS for j in joints)
-"""The left fingers' joints, finger 1 to 4."""
+LEFT_STEPS_PER_FRAME = 4
+"""IK iterations per frame of the left arm and fingers (from the posture table's pose)."""
+STOPPING_TIP_WEIGHT = 3.0
+"""IK weight of a stopping fingertip's target (the clearance rows weigh
+:data:`violinist.sim.performer_setup.LEFT_CLEARANCE_WEIGHT`, the table's posture sites
+:data:`violinist.sim.performer_setup.POSTURE_WEIGHT`): the arm turns the hand for the
+fingers on the strings."""
+RESTING_TIP_WEIGHT = 0.2
+"""IK weight of a resting fingertip's target: it follows as the hand allows."""
 PROGRESS_CHUNK = 256
 """Frames per IK call when a progress bar is shown."""
 
@@ -282,13 +292,14 @@ def perform(notes: Sequence[Note], style: PerformerStyle = PerformerStyle(), *, 
     coordinate = bow_string_coordinate(plan, setup.bow.touch_ranges)
     bow_position = _played_bow_positions(setup, plan, coordinate)
     right_targets = _right_arm_targets(setup, plan, style, coordinate, bow_position)
-    left_targets, left_weights = _left_arm_targets(setup, plan)
-    finger_targets = _finger_targets(setup, plan, style)
+    arm, left_postures = _left_hand_poses(setup, plan)
+    left_targets, left_weights = _finger_targets(setup, plan, style)
+    left_targets.update(left_postures)
     timings["targets"] = time.perf_counter() - clock
 
     from tqdm import tqdm  # imported here: the library stays light to import
 
-    bar = tqdm(total=3 * T, unit="frame", desc="performer", disable=not progress, leave=False)
+    bar = tqdm(total=2 * T, unit="frame", desc="performer", disable=not progress, leave=False)
     try:
         clock = time.perf_counter()
         right = _track(setup.model, right_targets, RIGHT_ARM_JOINTS, setup.home,
@@ -296,20 +307,19 @@ def perform(notes: Sequence[Note], style: PerformerStyle = PerformerStyle(), *, 
                        setup.right_clearance)[LEAD_IN_FRAMES:]
         timings["right_arm"] = time.perf_counter() - clock
         clock = time.perf_counter()
-        arm = _track(setup.model, left_targets, LEFT_ARM_JOINTS, setup.hand_home,
-                     left_weights, LEFT_STEPS_PER_FRAME, bar, setup.left_clearance)
+        left = _track(setup.model, left_targets, LEFT_ARM_JOINTS + FINGER_JOINTS, arm[0],
+                      {site: POSTURE_WEIGHT for site in left_postures}, LEFT_STEPS_PER_FRAME,
+                      bar, setup.left_clearance, base=arm,
+                      frame_weights=left_weights)[LEAD_IN_FRAMES:]
         timings["left_arm"] = time.perf_counter() - clock
-        clock = time.perf_counter()
-        left = _track(setup.model, finger_targets, FINGER_JOINTS, setup.home, None,
-                      FINGER_STEPS_PER_FRAME, bar, base=arm)[LEAD_IN_FRAMES:]
-        timings["fingers"] = time.perf_counter() - clock
     finally:
         bar.close()
 
     clock = time.perf_counter()
     violinist = Violinist(setup.model)
     qpos = np.tile(setup.home, (T, 1))
-    for joints, track in ((RIGHT_ARM_JOINTS, right), (LEFT_ARM_JOINTS + FINGER_JOINTS, left)):
+    for joints, track in ((RIGHT_ARM_JOINTS, right),
+                          (LEFT_ARM_JOINTS + FINGER_JOINTS + LEFT_THUMB_JOINTS, left)):
         adr = violinist.qpos_addresses(joints)
         qpos[:, adr] = track[:, adr]
     sway_adr = violinist.qpos_addresses(SWAY_JOINTS)
@@ -345,43 +355,47 @@ def _right_arm_targets(setup: PerformerSetup, plan: BowingPlan, style: Performer
     return targets
 
 
-def _left_arm_targets(setup: PerformerSetup, plan: BowingPlan
-                      ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """(LEAD_IN_FRAMES + T, 3) targets of the curled fingers' tips that place the hand (the
-    plan's position, :func:`violinist.sim.playing_paths.hand_places`, over the stopping
-    finger's string; :meth:`FingerGeometry.hand_targets`; a stopping finger's target moves to
-    its stopping point as it settles, so the hand leans toward it) and of the left elbow's and
-    wrist's postures; and their IK weights
-    (:data:`violinist.sim.performer_setup.HAND_TIP_WEIGHTS`)."""
-    lane = finger_lane(plan)
-    place = hand_places(plan)
-    home_lane, home_place = setup.home_hand
-    lane = np.concatenate([_lead_in(home_lane, lane[0]), lane])
-    place = np.concatenate([_lead_in(home_place, place[0]), place])
-    targets = setup.finger.hand_targets(lane, place)
-    finger_lanes, finger_places, lift = finger_paths(plan)
-    for f, site in enumerate(LEFT_FINGER_TIPS):
-        stop = setup.finger.targets(finger_lanes[f], finger_places[f], np.zeros(plan.num_frames))
-        path = targets[site][LEAD_IN_FRAMES:]
-        path += (1.0 - lift[f])[:, None] * (stop - path)
-    targets.update(setup.left_table.postures(lane, place))
-    return targets, setup.left_weights
+def _left_hand_poses(setup: PerformerSetup, plan: BowingPlan
+                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The left posture table read at the plan's hand place
+    (:func:`violinist.sim.playing_paths.hand_places`) over the stopping finger's string
+    (:func:`violinist.sim.playing_paths.finger_lane`): (LEAD_IN_FRAMES + T, nq) the home pose
+    with the left arm's, fingers' and thumb's joints from the table (the thumb's kept, the
+    others the IK's start), and the left elbow's and wrist's positions (LEAD_IN_FRAMES + T, 3)
+    there (posture targets). The lead-in moves the joints linearly from the home pose to the
+    first frame's and holds the first frame's postures."""
+    lane, place = finger_lane(plan), hand_places(plan)
+    poses = setup.left_table.pose_values(lane, place)
+    out = np.tile(setup.home, (LEAD_IN_FRAMES + plan.num_frames, 1))
+    adr = Violinist(setup.model).qpos_addresses(LEFT_ARM_JOINTS + FINGER_JOINTS
+                                                + LEFT_THUMB_JOINTS)
+    lead = np.linspace(0.0, 1.0, LEAD_IN_FRAMES)[:, None]
+    start = setup.home[adr]
+    out[:LEAD_IN_FRAMES, adr] = start + lead * (poses[0, adr] - start)
+    out[LEAD_IN_FRAMES:, adr] = poses[:, adr]
+    postures = {site: np.concatenate([np.repeat(path[:1], LEAD_IN_FRAMES, axis=0), path])
+                for site, path in setup.left_table.postures(lane, place).items()}
+    return out, postures
 
 
 def _finger_targets(setup: PerformerSetup, plan: BowingPlan, style: PerformerStyle
-                    ) -> dict[str, np.ndarray]:
+                    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """(LEAD_IN_FRAMES + T, 3) targets of the four fingertips
     (:func:`violinist.sim.playing_paths.finger_paths`): on the string where they stop, the
     style's finger lift above it where they rest; the lead-in carries each from its home
-    place."""
+    place. And their IK weights per frame, (LEAD_IN_FRAMES + T,): :data:`STOPPING_TIP_WEIGHT`
+    on the string, :data:`RESTING_TIP_WEIGHT` lifted, in between as a finger rises or
+    settles."""
     lane, place, lift = finger_paths(plan)
     home = Violinist(setup.model).site_positions(setup.home, LEFT_FINGER_TIPS)
-    targets = {}
+    targets, weights = {}, {}
     for f, site in enumerate(LEFT_FINGER_TIPS):
         path = setup.finger.targets(lane[f], place[f], style.finger_lift_m * lift[f])
         lead = home[f] + np.linspace(0.0, 1.0, LEAD_IN_FRAMES)[:, None] * (path[0] - home[f])
         targets[site] = np.concatenate([lead, path])
-    return targets
+        weight = STOPPING_TIP_WEIGHT - (STOPPING_TIP_WEIGHT - RESTING_TIP_WEIGHT) * lift[f]
+        weights[site] = np.concatenate([np.full(LEAD_IN_FRAMES, weight[0]), weight])
+    return targets, weights
 
 
 def _played_bow_positions(setup: PerformerSetup, plan: BowingPlan, coordinate: np.ndarray
@@ -421,10 +435,11 @@ def _annotations(plan: BowingPlan, qpos: np.ndarray, bow_position: np.ndarray
 # --- helpers ------------------------------------------------------------------------------
 def _track(model: mujoco.MjModel, targets: dict[str, np.ndarray], joints: Sequence[str],
            start: np.ndarray, weights: dict[str, float] | None, steps: int, bar,
-           clearance: Clearance | None = None, base: np.ndarray | None = None) -> np.ndarray:
+           clearance: Clearance | None = None, base: np.ndarray | None = None,
+           frame_weights: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """:func:`violinist.sim.ik.track_sites` in chunks of :data:`PROGRESS_CHUNK` frames (to move the
     progress bar); the result equals one call over all frames. ``base`` (T, nq) sets the
-    joints not moved, frame by frame."""
+    joints not moved, ``frame_weights`` (T,) per site the sites' weights, frame by frame."""
     T = len(next(iter(targets.values())))
     out = np.empty((T, model.nq))
     q = start
@@ -434,7 +449,9 @@ def _track(model: mujoco.MjModel, targets: dict[str, np.ndarray], joints: Sequen
                             tol=IK_TOLERANCE, steps_per_frame=steps,
                             first_frame_steps=FIRST_FRAME_STEPS if a == 0 else steps,
                             weights=weights, clearance=clearance,
-                            base=None if base is None else base[a:b])
+                            base=None if base is None else base[a:b],
+                            frame_weights=None if frame_weights is None else
+                            {k: v[a:b] for k, v in frame_weights.items()})
         out[a:b] = chunk
         q = chunk[-1]
         bar.update(max(0, b - max(a, LEAD_IN_FRAMES)))

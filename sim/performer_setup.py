@@ -15,9 +15,10 @@ import mujoco
 from violinist.models.errors import PerformerError
 from violinist.models.music import STRINGS
 from violinist.sim.body import (LEFT_ARM_JOINTS, LEFT_FINGER_JOINTS, LEFT_FINGER_TIPS,
-                                RIGHT_ARM_JOINTS, BodyScale, Violinist, geom_part, load_model)
+                                LEFT_FINGERS, LEFT_THUMB_JOINTS, RIGHT_ARM_JOINTS, BodyScale,
+                                Violinist, geom_part, is_digit_geom, load_model)
 from violinist.sim.bow import BOW_TARGET_WEIGHTS, bow_contact
-from violinist.sim.checks import penetration_pairs
+from violinist.sim.checks import penetration_allowances, penetration_pairs
 from violinist.sim.ik import Clearance, track_sites
 from violinist.sim.playing_geometry import BowGeometry, FingerGeometry
 from violinist.sim.posture_table import (IK_TOLERANCE, LEFT_TABLE_POSITIONS, LEFT_TABLE_STRINGS,
@@ -25,19 +26,25 @@ from violinist.sim.posture_table import (IK_TOLERANCE, LEFT_TABLE_POSITIONS, LEF
                                          TABLE_STEPS_PER_FRAME, PostureTable)
 
 POSTURE_WEIGHT = 0.05
-"""IK weight of the posture targets (elbow, left wrist) against 1 for the bow's hair ends and
-the fingertips: they steer only the directions the task leaves free."""
+"""IK weight of the posture targets (the right elbow; the left elbow, wrist and knuckles)
+against 1 for the bow's hair ends and 0.2-3 for the fingertips: they steer only the
+directions the task leaves free."""
 RIGHT_POSTURE_SITES: tuple[str, ...] = ("right_elbow",)
-LEFT_POSTURE_SITES: tuple[str, ...] = ("left_elbow", "left_wrist")
-HAND_CURL_DEG: tuple[float, ...] = (50.0, 0.0, 70.0, 35.0)
-"""The fingers' resting curl (MCP flexion, abduction, PIP, DIP; degrees, within their
-ranges): the left arm places the hand with its fingers so curled, their tips on the string
-at the position's notes (:meth:`FingerGeometry.hand_targets`); the fingers' own IK then
-reaches each finger's note or rest from there."""
-HAND_TIP_WEIGHTS: dict[str, float] = dict(zip(LEFT_FINGER_TIPS, (1.0, 0.3, 0.3, 2.0)))
-"""Left-arm IK weights of the curled fingertips that place the hand: the index and the little
-finger, the ends of the hand, lead (the arm's ranges do not let all four lie exactly on
-their notes)."""
+LEFT_POSTURE_SITES: tuple[str, ...] = ("left_elbow", "left_wrist", "left_index_knuckle",
+                                       "left_little_knuckle")
+"""The left arm's posture sites: elbow, wrist and the hand's turn (two base knuckles)."""
+FINGER_JOINTS: tuple[str, ...] = tuple(j for joints in LEFT_FINGER_JOINTS for j in joints)
+"""The left fingers' joints, finger 1 to 4."""
+LEFT_HAND_JOINTS: tuple[str, ...] = LEFT_ARM_JOINTS + FINGER_JOINTS + LEFT_THUMB_JOINTS
+"""What the left posture table solves together: the arm, the four fingers and the thumb."""
+LEFT_ELBOW_AIM_M: tuple[float, float, float] = (0.20, -0.10, -0.25)
+"""Where the left table's solve draws the left elbow (m, in the violin's frame: 200 mm from
+the tail end toward the scroll, 100 mm toward the E side, 250 mm below the top), weakly
+(:data:`LEFT_ELBOW_AIM_WEIGHT`): under the violin, as players hold it. Left free, the solve
+swings the elbow out under the E side's edge to lift the hand, where the bow hand passes
+near the frog on the E string (the Double's truth then had the right hand inside the left
+forearm or upper arm in 150 frames; 0 with the aim)."""
+LEFT_ELBOW_AIM_WEIGHT = 0.02
 RIGHT_ARM_CLEARANCE_M = 0.012
 """How far the right arm's collision geoms are kept from the violin's by the right arm's IK
 (its posture table and its tracking): at the frog the forearm would otherwise cross the
@@ -45,13 +52,15 @@ lower bout; with the hand held by the bow, the IK raises the elbow instead, as p
 More than the 5 mm that the evaluation counts, so that a policy tracking the elbow a few
 millimetres off stays clear."""
 RIGHT_ARM_CLEARANCE_WEIGHT = 1.0
-LEFT_ARM_CLEARANCE_M = 0.008
-"""How far the left forearm's collision geom is kept from the violin's by the left arm's IK:
-the supinated forearm under the neck would otherwise cut the upper bout's edge."""
-LEFT_ARM_CLEARANCE_WEIGHT = 10.0
-"""IK weight of the left arm's clearance rows: far above the fingertips' (up to 3), whose
-least squares never vanish (the hand cannot lay all four exactly)."""
-"""IK weight of the clearance rows, as the hair ends': far above the elbow's posture target."""
+"""IK weight of the right arm's clearance rows, as the hair ends'."""
+LEFT_TABLE_CLEARANCE_M = 0.002
+"""How far the left posture table's solve keeps the left arm's collision geoms and the left
+hand's phalanges from the violin's geoms (:func:`left_hand_clearance`)."""
+LEFT_CLEARANCE_M = 0.0015
+"""The same for each frame's IK of the left arm and fingers."""
+LEFT_CLEARANCE_WEIGHT = 10.0
+"""IK weight of the left hand's clearance rows: above the fingertips' (at most 3), whose least
+squares need not vanish (the hand cannot always lay all four exactly on one string)."""
 FROG_SWEEP_FROM = 0.3
 """Bow position (0 frog .. 1 tip) from which :func:`frog_limits` sweeps toward the frog."""
 FROG_SWEEP_STEP = 0.01
@@ -67,8 +76,6 @@ class PerformerSetup:
 
     model: mujoco.MjModel
     home: np.ndarray
-    hand_home: np.ndarray
-    """The home pose with the fingers in :data:`HAND_CURL_DEG`: the left arm's IK start."""
     bow: BowGeometry
     finger: FingerGeometry
     home_bow: tuple[float, float]
@@ -76,9 +83,10 @@ class PerformerSetup:
     right_table: PostureTable
     left_table: PostureTable
     right_weights: dict[str, float]
-    left_weights: dict[str, float]
     right_clearance: Clearance
     left_clearance: Clearance
+    """The left arm and hand against the violin, for each frame's IK of the arm and fingers
+    (:func:`left_hand_clearance`, :data:`LEFT_CLEARANCE_M`)."""
     frog_limit: np.ndarray
     """(len(RIGHT_TABLE_STRINGS),) the lowest bow position (0 frog .. 1 tip) at each of the
     right posture table's string coordinates from which the right arm, kept clear of the
@@ -98,25 +106,21 @@ def performer_setup(body: BodyScale | None, bridge_distance: float, tilt: float)
     home_bow = (float(STRINGS.index(contact.nearest)), float(np.clip(contact.position, 0, 1)))
     home_hand = finger.locate(data.site_xpos[violinist.site_id(LEFT_FINGER_TIPS[0])])
     right_weights = dict(BOW_TARGET_WEIGHTS, **{s: POSTURE_WEIGHT for s in RIGHT_POSTURE_SITES})
-    left_weights = {**HAND_TIP_WEIGHTS, **{s: POSTURE_WEIGHT for s in LEFT_POSTURE_SITES}}
-    hand_home = home.copy()
-    for joints in LEFT_FINGER_JOINTS:
-        hand_home[violinist.qpos_addresses(joints)] = np.radians(HAND_CURL_DEG)
     right_clearance = right_arm_clearance(model)
-    left_clearance = left_arm_clearance(model)
     right_table = PostureTable(
         model, home, RIGHT_ARM_JOINTS, lambda s, u: bow.targets(s, u, np.zeros(len(s))),
         dict(BOW_TARGET_WEIGHTS), RIGHT_POSTURE_SITES, RIGHT_TABLE_STRINGS,
         RIGHT_TABLE_POSITIONS, home_bow, clearance=right_clearance)
     left_table = PostureTable(
-        model, hand_home, LEFT_ARM_JOINTS,
-        finger.hand_targets, dict(HAND_TIP_WEIGHTS), LEFT_POSTURE_SITES, LEFT_TABLE_STRINGS,
-        LEFT_TABLE_POSITIONS, home_hand, clearance=left_clearance)
+        model, home, LEFT_HAND_JOINTS, _left_table_task(model, data, finger),
+        {"left_elbow": LEFT_ELBOW_AIM_WEIGHT}, LEFT_POSTURE_SITES, LEFT_TABLE_STRINGS,
+        LEFT_TABLE_POSITIONS, home_hand,
+        clearance=left_hand_clearance(model, LEFT_TABLE_CLEARANCE_M))
     frog_limit = frog_limits(model, right_table, bow, right_weights, right_clearance)
-    return PerformerSetup(model=model, home=home, hand_home=hand_home, bow=bow, finger=finger,
+    return PerformerSetup(model=model, home=home, bow=bow, finger=finger,
                   home_bow=home_bow, home_hand=home_hand, right_table=right_table, left_table=left_table,
-                  right_weights=right_weights, left_weights=left_weights,
-                  right_clearance=right_clearance, left_clearance=left_clearance,
+                  right_weights=right_weights, right_clearance=right_clearance,
+                  left_clearance=left_hand_clearance(model, LEFT_CLEARANCE_M),
                   frog_limit=frog_limit)
 
 
@@ -163,12 +167,52 @@ def right_arm_clearance(model: mujoco.MjModel) -> Clearance:
                      weight=RIGHT_ARM_CLEARANCE_WEIGHT)
 
 
-def left_arm_clearance(model: mujoco.MjModel) -> Clearance:
-    """The left arm's collision geoms against the violin's (the pairs the penetration check
-    counts; the hand's own contact with the neck is intended), :data:`LEFT_ARM_CLEARANCE_M`
-    apart."""
-    return Clearance(pairs=_violin_pairs(model, "left_arm"), margin_m=LEFT_ARM_CLEARANCE_M,
-                     weight=LEFT_ARM_CLEARANCE_WEIGHT)
+def _left_table_task(model: mujoco.MjModel, data: mujoco.MjData, finger: FingerGeometry):
+    """The left posture table's targets for (string coordinate, first finger's place) (T,):
+    the four fingertips on the string at the position's notes
+    (:meth:`FingerGeometry.hand_targets`) and the left elbow at :data:`LEFT_ELBOW_AIM_M`, in
+    ``data``'s (the home pose's) kinematics."""
+    violin = model.body("violin").id
+    aim = data.xpos[violin] + data.xmat[violin].reshape(3, 3) @ np.asarray(LEFT_ELBOW_AIM_M)
+
+    def task(lane: np.ndarray, place: np.ndarray) -> dict[str, np.ndarray]:
+        return {**finger.hand_targets(lane, place),
+                "left_elbow": np.tile(aim, (len(np.atleast_1d(lane)), 1))}
+    return task
+
+
+def left_hand_clearance(model: mujoco.MjModel, margin_m: float) -> Clearance:
+    """The left arm's collision geoms and the left hand's phalanges against the violin's
+    geoms (the pairs the penetration check counts), ``margin_m`` apart, a phalanx against the
+    fingerboard or the neck less the flesh the check allows there
+    (:data:`violinist.sim.checks.PAD_COMPRESSION_M`: a stopping pad presses its string, the
+    index's base and the thumb hold the neck), a finger's distal pad that whole allowance."""
+    pairs, allowances = _left_hand_pairs(model, margin_m)
+    return Clearance(pairs=pairs, margin_m=margin_m, weight=LEFT_CLEARANCE_WEIGHT,
+                     allowances_m=allowances)
+
+
+def _left_hand_pairs(model: mujoco.MjModel, margin: float
+                     ) -> tuple[tuple[tuple[str, str], ...], tuple[float, ...]]:
+    """(left-arm geom, violin geom) pairs of the penetration check with the left hand's
+    phalanges counted, and the overlap each may have: the check's allowance
+    (:func:`violinist.sim.checks.penetration_allowances`), and for a finger's distal phalanx,
+    whose pad presses its string onto the fingerboard, ``margin`` besides (the pad's flesh
+    may give its whole allowance; the other phalanges stay ``margin`` short of it)."""
+    pairs, keep, pads = [], [], []
+    checked = penetration_pairs(model, digit_parts=("left_arm",))
+    for k, (a, b) in enumerate(checked):
+        names = {geom_part(model.geom(g).name): model.geom(g).name for g in (a, b)}
+        if set(names) != {"left_arm", "violin"}:
+            continue
+        hand = names["left_arm"]
+        pairs.append((hand, names["violin"]))
+        keep.append(k)
+        pads.append(is_digit_geom(hand) and hand.endswith("_distal")
+                    and hand[len("left_arm_"):].split("_")[0] in LEFT_FINGERS)
+    allowances = penetration_allowances(model, checked[keep]) if keep else np.zeros(0)
+    allowances = allowances + np.where(np.array(pads, dtype=bool) & (allowances > 0), margin, 0.0)
+    return tuple(pairs), tuple(float(x) for x in allowances)
 
 
 def _violin_pairs(model: mujoco.MjModel, part: str) -> tuple[tuple[str, str], ...]:

@@ -98,13 +98,22 @@ class PostureTable:
 
     def postures(self, a: np.ndarray, b: np.ndarray) -> dict[str, np.ndarray]:
         """Posture-site positions (T, 3) for coordinates (T,), bilinear in the grid (clamped)."""
+        value = self._bilinear(self.positions, a, b)
+        return {site: value[:, k] for k, site in enumerate(self.sites)}
+
+    def pose_values(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(T, nq) the solved poses' joint values for coordinates (T,), bilinear in the grid
+        (clamped): a placement's pose read from the table instead of solved again."""
+        return self._bilinear(self.poses, a, b)
+
+    def _bilinear(self, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``values`` (len(grid_a), len(grid_b), ...) at coordinates (T,): (T, ...)."""
         a = np.clip(np.asarray(a, dtype=np.float64), self.grid_a[0], self.grid_a[-1])
         b = np.clip(np.asarray(b, dtype=np.float64), self.grid_b[0], self.grid_b[-1])
         i = np.clip(np.searchsorted(self.grid_a, a, side="right") - 1, 0, len(self.grid_a) - 2)
         j = np.clip(np.searchsorted(self.grid_b, b, side="right") - 1, 0, len(self.grid_b) - 2)
-        wa = ((a - self.grid_a[i]) / (self.grid_a[i + 1] - self.grid_a[i]))[:, None, None]
-        wb = ((b - self.grid_b[j]) / (self.grid_b[j + 1] - self.grid_b[j]))[:, None, None]
-        p = self.positions
-        value = ((1 - wa) * (1 - wb) * p[i, j] + wa * (1 - wb) * p[i + 1, j]
-                 + (1 - wa) * wb * p[i, j + 1] + wa * wb * p[i + 1, j + 1])
-        return {site: value[:, k] for k, site in enumerate(self.sites)}
+        shape = (-1,) + (1,) * (values.ndim - 2)
+        wa = ((a - self.grid_a[i]) / (self.grid_a[i + 1] - self.grid_a[i])).reshape(shape)
+        wb = ((b - self.grid_b[j]) / (self.grid_b[j + 1] - self.grid_b[j])).reshape(shape)
+        return ((1 - wa) * (1 - wb) * values[i, j] + wa * (1 - wb) * values[i + 1, j]
+                + (1 - wa) * wb * values[i, j + 1] + wa * wb * values[i + 1, j + 1])

@@ -134,12 +134,12 @@ def test_known_pose_touching_the_g_string(violinist: Violinist) -> None:
     assert contact.strings == ("G",)
     assert contact.position == pytest.approx(0.7, abs=0.005)
     assert contact.bridge_distance == pytest.approx(0.04, abs=0.001)
-    # 3 cm higher, the hair is off every string.
+    # With the shoulder flexed 0.1 rad more, the hair is off every string.
     model = violinist.model
     frog, tip = hair_segment(model, data)
     lifted = contact.distances["G"]
     q = qpos.copy()
-    q[violinist.qpos_address("r_shoulder_abd")] += 0.1
+    q[violinist.qpos_address("r_shoulder_flex")] += 0.1
     off = bow_contact(model, _data(violinist, q))
     assert off.strings == () and not off.touching
     assert off.distances["G"] > lifted + 0.005

@@ -10,7 +10,8 @@ from violinist.models.skeleton import RIGHT_ELBOW, RIGHT_WRIST
 from violinist.sim.body import Violinist
 from violinist.models.music import STRINGS
 from violinist.sim.bow import bow_contact
-from violinist.sim.bow_placement import ARM_JOINTS, HAND_JOINTS, place_bow
+from violinist.sim.bow_placement import ARM_JOINTS, HAND_JOINTS, BowPlacementError, place_bow
+from violinist.sim.checks import kinematic_report
 from violinist.sim.performer import perform
 
 
@@ -72,10 +73,12 @@ def test_the_arm_moves_only_where_the_hand_cannot_keep_clear(scrambled):
 
 def test_a_string_crossing_at_the_frog_keeps_the_frog_out_of_the_violin():
     """40 frames of a real recording (MinJi Kim, BWV 1003 mov. 3, Bach Violin Dataset, CC BY
-    3.0) as the default source plays them before the bow placement (performer + DDPG): the
-    arm lags a crossing at the frog. The hand joints alone swing the frog into the violin's
-    waist; with the clearance no frame is more than 5 mm inside. Without the grip's fingers
-    in the clearance, the middle finger enters the fingerboard and the thumb the waist."""
+    3.0, frames 1883-1922) as the true notes -> performer + DDPG play them before the bow
+    placement, near the frog on the A and E strings, with the upper arm lowered 0.25 rad
+    (shoulder abduction, the elbow dropped as a lagging policy drops it; the arm as played
+    keeps clear there). The hand joints alone put the forearm into the violin's body and
+    the grip's fingers into the waist; with the clearance no frame is more than 5 mm inside.
+    Without the grip's fingers in the clearance, the thumb enters the waist."""
     import violinist.sim.checks as checks
     from violinist.sim.body import is_digit_geom
     from violinist.sim.bow_placement import placement_clearance
@@ -209,3 +212,32 @@ def test_the_shared_recordings_keep_the_bow_and_arm_out_of_the_violin(bach_dir, 
         assert report["penetration_frames"] == 0, (recording.name, report["penetrating_pairs"])
         assert report["limit_violations"] == 0, recording.name
         assert report["contact_ratio"] >= 0.95, recording.name
+
+
+def test_a_planned_double_stop_puts_the_hair_on_both_strings():
+    """Four double stops (G-D, D-A, D-A, A-E) as the performer plays them: placed on the
+    plan's lower string alone, the hand's roll is left where the last frame had it and the
+    hair leaves the upper string in a sixth of the frames; told the double stops, the
+    placement lays the hair across both."""
+    from violinist.models.notes import Note
+    from violinist.sim.performer import PerformerStyle, perform, string_names
+
+    notes = [Note(0.0, 1.0, 55), Note(0.0, 1.0, 62), Note(1.0, 2.0, 62), Note(1.0, 2.0, 69),
+             Note(2.0, 3.0, 57), Note(2.0, 3.0, 64), Note(3.0, 4.0, 71), Note(3.0, 4.0, 76)]
+    played = perform(notes, PerformerStyle(), seed=0)
+    ann, model = played.skeleton.annotations, played.model
+    sounding, double = ann["sounding"], ann["double_stop"]
+    assert np.all(double[sounding])
+    names = string_names(np.where(sounding, ann["string"], -1), double & sounding)
+    plan = np.asarray(ann["string"], dtype=np.int64)
+
+    def contact(double_stops):
+        placed = place_bow(model, played.qpos, strings=plan, double_stops=double_stops)
+        report = kinematic_report(model, placed.qpos, string=names, sounding=sounding)
+        assert report["limit_violations"] == 0
+        return report["contact_ratio"]
+
+    alone, both = contact(None), contact(double)
+    assert both >= 0.95 and both > alone + 0.05
+    with pytest.raises(BowPlacementError):
+        place_bow(model, played.qpos[:3], strings=plan[:3], double_stops=double[:2])

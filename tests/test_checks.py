@@ -109,10 +109,10 @@ def test_forearm_through_the_chest_is_a_penetration(violinist: Violinist) -> Non
 
 
 def test_a_bow_finger_inside_the_violin_is_a_penetration(violinist: Violinist) -> None:
-    """The right arm turned so that the index and middle fingers of the bow grip lie inside
-    the violin's body while the hand's box, the forearm and the bow stay out: counted."""
+    """The right arm turned so that the index finger of the bow grip lies inside the violin's
+    body while the hand's box, the forearm and the bow stay out: counted."""
     q = violinist.home_qpos()
-    angles = (49.3, 11.5, 42.7, 138.8, 55.3, 39.0, 5.7)  # degrees, RIGHT_ARM_JOINTS order
+    angles = (52.8, 13.3, 55.6, 135.5, 37.6, 35.7, 2.0)  # degrees, RIGHT_ARM_JOINTS order
     q[violinist.qpos_addresses(RIGHT_ARM_JOINTS)] = np.radians(angles)
     boxes_only = kinematic_report(violinist.model, q[None], penetration_depth=0.0,
                                   digit_parts=())

@@ -211,8 +211,10 @@ def test_a2b_source_carries_no_plan_and_is_the_default_only_by_choice(toy_a2b, s
 # ----------------------------------------------------------------------------- a2b unchanged
 
 BASELINE = Path(__file__).parent / "data"
-"""Exports of the a2b source made before the notes and score sources existed: 3 s of the
-synthesized BWV 1004 excerpt (seed 0), shipped checkpoints, raw and DDPG-refined."""
+"""Exports of the a2b source: 3 s of the synthesized BWV 1004 excerpt (seed 0), shipped
+checkpoints, raw and DDPG-refined. First made before the notes and score sources existed;
+made again when the violin's hold moved (the body's home pose, the retargeting's start) and
+the A2B and tracking policies were retrained on that body's performances."""
 
 
 @pytest.mark.parametrize("refine, name", [(False, "raw"), (True, "refined")])
@@ -230,9 +232,8 @@ def test_a2b_source_exports_are_unchanged(refine, name, tmp_path):
         bvh = tmp_path / "take.bvh"
         animate(wav, export=bvh, options=AnimateOptions(motion="a2b", refine=True, seed=0,
                                                         progress=False))
-        # The BVH now carries the bow (a joint under the right wrist, so the wrist, a leaf
-        # before, turns toward the frog) and the hands' finger joints (the wrists turn as the
-        # hands): the 15 joints it gives back are those of before.
+        # The BVH carries the bow (a joint under the right wrist) and the hands' finger joints
+        # beside the 15 skeleton joints: the 15 joints it gives back are those of before.
         from violinist.export import BOW_JOINT, bvh_positions, read_bvh
         from violinist.sim.body import load_model
         from violinist.sim.hands import HAND_BODIES, hand_segments
@@ -244,8 +245,8 @@ def test_a2b_source_exports_are_unchanged(refine, name, tmp_path):
         before = {n for n in bvh_positions(baseline)[0] if not n.endswith("/end")}
         model = load_model()
         fingers = {model.body(b).name for hand in HAND_BODIES for b in hand_segments(model, hand)}
-        assert fingers and before == set(JOINT_NAMES)
-        assert joints == before | {BOW_JOINT} | fingers
+        assert fingers and before == set(JOINT_NAMES) | {BOW_JOINT} | fingers
+        assert joints == before
 
 
 def test_notes_source_without_notes_rests(short_wav):

@@ -68,12 +68,14 @@ STROKE_TOLERANCES = (1, 3)
 """Frames within which stroke starts and bowing attacks pair (+-1 and +-3 frames at 30 fps)."""
 PENETRATION_COUNT_DEPTH_M = 0.005
 """A frame counts in the penetration column when a body part is more than this inside another."""
-CACHE_VERSION = 6
+CACHE_VERSION = 7
 """Bump when what a cached motion holds, or how it is made, changes (2: the right arm keeps
 clear of the violin; 3: the left hand's fingers, and the fingering the motion carries; 4: the
 bow placement keeps the bow and the hand clear of it, and the bow stays within the arm's
 reach at the frog; 5: only the frog end of the hair is taken up for that reach; 6: the bow
-placement keeps the bow hand's fingers clear too)."""
+placement keeps the bow hand's fingers clear too; 7: the violin held further left and lower,
+the left arm, fingers and thumb placed together clear of it, the bow placement told the
+plan's double stops)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -407,8 +409,8 @@ FINGER_COLUMNS: tuple[str, ...] = ("stops", "tip max (mm)", "tip p99 (mm)", "wit
 of each stopped frame (two in a double stop); the last counts the frames in which a left
 finger or thumb phalanx is more than :data:`PENETRATION_COUNT_DEPTH_M` inside the violin,
 the body or the other arm (a pad on the fingerboard or the neck allowed its flesh,
-:func:`violinist.sim.checks.digit_penetration`), which the penetration column of the main
-tables does not count (:data:`violinist.sim.checks.DIGIT_PARTS`)."""
+:func:`violinist.sim.checks.digit_penetration`): the left hand's share of the main tables'
+penetration column, which counts both hands (:data:`violinist.sim.checks.DIGIT_PARTS`)."""
 
 
 def finger_errors(motion: SourceMotion, model: Any) -> np.ndarray | None:

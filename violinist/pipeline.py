@@ -382,8 +382,10 @@ class Pipeline:
             with _timed(timings, "refine"):
                 qpos = self.refine(performance.skeleton, qpos)
         with _timed(timings, "bow"):
-            planned = np.asarray(performance.skeleton.annotations["string"], dtype=np.int64)
-            placed = place_bow(self.body.model, qpos, strings=planned)
+            annotations = performance.skeleton.annotations
+            planned = np.asarray(annotations["string"], dtype=np.int64)
+            placed = place_bow(self.body.model, qpos, strings=planned,
+                               double_stops=np.asarray(annotations["double_stop"], dtype=bool))
         return Motion(source=self.options.motion, qpos=placed.qpos,
                       targets=performance.skeleton, unrefined_qpos=performance.qpos,
                       refined=refine, bow_string=placed.string)

@@ -292,15 +292,16 @@
           <!--
             The violin: frame at the tail end of the body on the plane of the top, x toward
             the scroll, y toward the G string side, z out of the top. Held forward-left with
-            the tail on the left collarbone under the jaw: yaw -61 deg from the player's left
-            (the scroll 29 deg left of straight ahead), pitch 20.5 deg (scroll up), roll
+            the tail on the left collarbone under the jaw: yaw -47 deg from the player's left
+            (the scroll 43 deg left of straight ahead), pitch 4.5 deg (scroll up), roll
             18.5 deg about its long axis (the E side down, toward the player's right). The
-            pose was chosen so that the right arm reaches the whole hair on every string
-            within its AAOS ranges (README.md, which also sets the hold against the
-            pedagogy). Dimensions of a full-size (4/4) violin: README.md.
+            pose was chosen so that the right arm reaches the hair on every string within
+            its AAOS ranges and the left hand stands beside the fingerboard (README.md, which
+            also sets the hold against the pedagogy). Dimensions of a full-size (4/4)
+            violin: README.md.
           -->
           <body name="violin" pos="0.048 -0.05 0.05"
-                xyaxes="0.4541 -0.8192 0.3502 0.7755 0.5569 0.2972" gravcomp="1">
+                xyaxes="0.6799 -0.7291 0.0785 0.6766 0.6650 0.3163" gravcomp="1">
             <inertial pos="0.2 0 -0.02" mass="0.45" diaginertia="0.0003 0.005 0.005"/>
             <!-- Body 356 mm: lower bout 205 mm, C-bouts 110 mm, upper bout 166 mm wide;
                  ribs 30 mm plus arching: 48 mm from top to back at the centre. -->
@@ -519,6 +520,10 @@
                       pos="0 0 -0.044" material="skin"/>
                 <geom name="left_arm_hand_collision" class="collision" type="box"
                       size="0.013 0.04 0.042" pos="0 0 -0.044"/>
+                <!-- The index's and the little finger's base knuckles (MCP joint centres): the
+                     performer's posture targets for the hand's turn. -->
+                <site name="left_index_knuckle" pos="0.004 -0.027 -0.0843" size="0.002"/>
+                <site name="left_little_knuckle" pos="0.004 0.026 -0.0694" size="0.002"/>
                 <!-- Index finger: MCP 84.3 mm from the wrist, phalanges 50.1 / 27.0 / 18.3 mm. -->
                 <body name="l_index_proximal" pos="0.004 -0.027 -0.0843" gravcomp="1">
                   <inertial pos="0 0 -0.0250" mass="0.012" diaginertia="3e-6 3e-6 5e-7"/>
@@ -677,18 +682,18 @@
     <!-- Playing position: the bow's hair at mid-length on the A string 30 mm from the
          bridge, the left first finger stopping the A string (B4), the other fingers 8 mm above
          their notes in first position, the jaw on the chinrest. Solved with violinist.sim.ik
-         from the bowing frame of violinist.sim.bow and, for the left hand, as the performer
-         places it (the curled fingers on the first position's notes, then each finger).
+         from the bowing frame of violinist.sim.bow and, for the left hand, its arm, fingers
+         and thumb together, kept clear of the violin as the performer keeps them (README.md).
          Order: spine (3), neck (3), right arm (7), left arm (7), the left fingers (index,
          middle, ring, little: MCP, abduction, PIP, DIP each), the left thumb (3). -->
     <key name="home"
-         qpos="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9559 0.4318 0.5446 1.9772 1.0236
-               0.6599 0.0333 1.1837 0.0839 -0.1381 1.8444 -1.3963 -1.2217 -0.5236 0.6999 -0.0715
-               0.9311 0.4737 0.7731 -0.0968 1.1338 0.5777 0.9347 0.1223 1.1528 0.5639 1.4764
-               0.1006 0.5560 0.1439 0.6000 0.7000 1.1000"
-         ctrl="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9559 0.4318 0.5446 1.9772 1.0236
-               0.6599 0.0333 1.1837 0.0839 -0.1381 1.8444 -1.3963 -1.2217 -0.5236 0.6999 -0.0715
-               0.9311 0.4737 0.7731 -0.0968 1.1338 0.5777 0.9347 0.1223 1.1528 0.5639 1.4764
-               0.1006 0.5560 0.1439 0.6000 0.7000 1.1000"/>
+         qpos="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9960 0.3093 0.7610 1.7754 1.0047
+               0.6464 0.2031 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
+               1.0943 0.8809 0.6257 -0.1473 1.3320 0.7114 0.8747 0.1599 1.2248 0.6109 1.5708
+               0.1159 0.3771 0.0170 0.0000 0.8727 1.1000"
+         ctrl="0.0000 0.0000 0.0000 0.0505 -0.0310 -0.0607 0.9960 0.3093 0.7610 1.7754 1.0047
+               0.6464 0.2031 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
+               1.0943 0.8809 0.6257 -0.1473 1.3320 0.7114 0.8747 0.1599 1.2248 0.6109 1.5708
+               0.1159 0.3771 0.0170 0.0000 0.8727 1.1000"/>
   </keyframe>
 </mujoco>
