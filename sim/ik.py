@@ -97,6 +97,10 @@ class ClearanceRows:
                                 _id(model, mujoco.mjtObj.mjOBJ_GEOM, b)]
                                for a, b in clearance.pairs], dtype=int).reshape(-1, 2)
         self.thresholds = clearance.thresholds()
+        self._reach = model.geom_rbound[self.pairs[:, 0]] + model.geom_rbound[self.pairs[:, 1]] \
+            + np.maximum(self.thresholds, 0.0)
+        self._calls = [(int(a), int(b), float(t), max(float(t), 1e-4), int(model.geom_bodyid[a]))
+                       for (a, b), t in zip(self.pairs, self.thresholds)]
         self._jac = np.zeros((3, model.nv))
         self._fromto = np.zeros(6)
 
@@ -108,23 +112,21 @@ class ClearanceRows:
         if len(self.pairs) == 0:
             return np.zeros((0, n)), np.zeros(0)
         model = self.model
-        centres, rbound = data.geom_xpos, model.geom_rbound
-        g1, g2 = self.pairs[:, 0], self.pairs[:, 1]
-        gap = np.linalg.norm(centres[g1] - centres[g2], axis=1)
-        near = np.flatnonzero(gap < rbound[g1] + rbound[g2] + np.maximum(self.thresholds, 0.0))
+        centres = data.geom_xpos
+        gap = centres[self.pairs[:, 0]] - centres[self.pairs[:, 1]]
+        near = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < self._reach ** 2)
         rows, residuals = [], []
         scale = math.sqrt(self.clearance.weight)
-        for k in near:
-            a, b = self.pairs[k]
-            least = float(self.thresholds[k])
-            dist = mujoco.mj_geomDistance(model, data, int(a), int(b), max(least, 1e-4),
-                                          self._fromto)
+        fromto, distance = self._fromto, mujoco.mj_geomDistance
+        for k in near.tolist():
+            a, b, least, distmax, body = self._calls[k]
+            dist = distance(model, data, a, b, distmax, fromto)
             if dist >= least:
                 continue
-            p1, p2 = self._fromto[:3].copy(), self._fromto[3:]
+            p1, p2 = fromto[:3].copy(), fromto[3:]
             normal = (p2 - p1) / dist if abs(dist) > 1e-9 else centres[b] - centres[a]
             normal = normal / max(float(np.linalg.norm(normal)), 1e-12)  # from a toward b
-            mujoco.mj_jac(model, data, self._jac, None, p1, int(model.geom_bodyid[a]))
+            mujoco.mj_jac(model, data, self._jac, None, p1, body)
             rows.append(-scale * (normal @ self._jac[:, self.dadr]))
             residuals.append(scale * (least - dist))
         if not rows:
