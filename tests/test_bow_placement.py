@@ -175,43 +175,70 @@ def test_bad_input_is_a_one_line_error():
         place_bow(body.model, home[None], mocap=np.zeros((1, 1, 7)))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("notes_from", ["transcription", "alignment"])
-def test_the_shared_recordings_keep_the_bow_and_arm_out_of_the_violin(bach_dir, tmp_path,
-                                                                        notes_from):
-    """The default source (the transcription tuned on the other recordings) and the true
+@pytest.fixture(scope="module", params=["transcription", "alignment"])
+def shared_motions(request, bach_dir, tmp_path_factory):
+    """The default source (the transcription tuned on the other recordings) or the true
     aligned notes, each through the performer, the DDPG arm and the bow placement, on every
-    shared recording: no frame with a body part more than 5 mm inside another, no joint-limit
-    violation, the hair on the planned strings in at least 95 % of sounding frames."""
+    shared recording: (recording name, motion) pairs."""
     from violinist import motion_evaluation as me
     from violinist import notes_sources
     from violinist.models.datasets import load_bach_violin
     from violinist.models.features import num_frames
     from violinist.models.music import FPS
     from violinist.pipeline import AnimateOptions, Pipeline
-    from violinist.sim.checks import kinematic_report
-    from violinist.sim.performer import string_names
 
     recordings = load_bach_violin(bach_dir)
     pipeline = Pipeline(AnimateOptions(motion="notes", refine=True, seed=0, progress=False))
-    transcriber = notes_sources.transcriber(tmp_path)
+    transcriber = notes_sources.transcriber(tmp_path_factory.mktemp("transcriptions"))
+    made = []
     for recording in recordings:
         audio = me.recording_audio(recording)
         frames = num_frames(len(audio))
-        if notes_from == "transcription":
+        if request.param == "transcription":
             others = [r for r in recordings if r.name != recording.name]
             notes = me._cut_notes(transcriber(recording, others, audio)[0], frames / FPS)
         else:
             notes = list(recording.notes)
-        motion = me.notes_motion(pipeline, notes, audio)
+        made.append((recording.name, me.notes_motion(pipeline, notes, audio)))
+    return pipeline.body.model, made
+
+
+@pytest.mark.slow
+def test_the_shared_recordings_keep_the_bow_and_arm_out_of_the_violin(shared_motions):
+    """On every shared recording (both sources): no frame with the bow, the right arm or the
+    bow hand's fingers more than 5 mm inside anything, no joint-limit violation, the hair on
+    the planned strings in at least 95 % of sounding frames."""
+    from violinist import motion_evaluation as me
+    from violinist.sim.performer import string_names
+
+    model, made = shared_motions
+    for name, motion in made:
         own = motion.sounding
         report = kinematic_report(
-            pipeline.body.model, motion.qpos,
+            model, motion.qpos,
             string=string_names(np.where(own, motion.string, -1), motion.double_stop & own),
-            sounding=own, penetration_depth=me.PENETRATION_COUNT_DEPTH_M)
-        assert report["penetration_frames"] == 0, (recording.name, report["penetrating_pairs"])
-        assert report["limit_violations"] == 0, recording.name
-        assert report["contact_ratio"] >= 0.95, recording.name
+            sounding=own, penetration_depth=me.PENETRATION_COUNT_DEPTH_M,
+            digit_parts=("right_arm",))
+        assert report["penetration_frames"] == 0, (name, report["penetrating_pairs"])
+        assert report["limit_violations"] == 0, name
+        assert report["contact_ratio"] >= 0.95, name
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the Borea keeps a left finger more than 5 mm inside "
+                   "the fingerboard in 2 frames of the default source, 3 of the true notes")
+def test_the_shared_recordings_keep_the_left_hand_out_of_the_violin(shared_motions):
+    """Issue 14's target for the stopping hand: no frame with a left finger or thumb phalanx
+    more than 5 mm inside the violin, the body or the other arm (a pad allowed its flesh on
+    the fingerboard), on every shared recording."""
+    from violinist import motion_evaluation as me
+    from violinist.sim.checks import digit_penetration
+
+    model, made = shared_motions
+    for name, motion in made:
+        left = digit_penetration(model, motion.qpos, ("left_arm",),
+                                 penetration_depth=me.PENETRATION_COUNT_DEPTH_M)
+        assert left["frames"] == 0, (name, left["pairs"])
 
 
 def test_a_planned_double_stop_puts_the_hair_on_both_strings():
