@@ -361,8 +361,8 @@ def _left_hand_poses(setup: PerformerSetup, plan: BowingPlan
     (:func:`violinist.sim.playing_paths.hand_places`) over the stopping finger's string
     (:func:`violinist.sim.playing_paths.finger_lane`): (LEAD_IN_FRAMES + T, nq) the home pose
     with the left arm's, fingers' and thumb's joints from the table (the thumb's kept, the
-    others the IK's start), and the left elbow's and wrist's positions (LEAD_IN_FRAMES + T, 3)
-    there (posture targets). The lead-in moves the joints linearly from the home pose to the
+    others the IK's start), and the positions (LEAD_IN_FRAMES + T, 3) there of the table's
+    posture sites (elbow, wrist, two knuckles: the IK's posture targets). The lead-in moves the joints linearly from the home pose to the
     first frame's and holds the first frame's postures."""
     lane, place = finger_lane(plan), hand_places(plan)
     poses = setup.left_table.pose_values(lane, place)
