@@ -300,9 +300,10 @@ def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
         factor = np.ones((T, len(sites)))
         for k, s in enumerate(sites):
             if s in frame_weights:
-                factor[:, k] = np.asarray(frame_weights[s], dtype=np.float64).reshape(-1)[:T]
-                if np.asarray(frame_weights[s]).size != T:
+                weight = np.asarray(frame_weights[s], dtype=np.float64)
+                if weight.shape != (T,):
                     raise IKError(f"frame weights for {s!r} must have shape ({T},)")
+                factor[:, k] = weight
         if not np.all(np.isfinite(factor)) or np.any(factor <= 0):
             raise IKError("frame weights must be finite and > 0")
         row_weights = problem.row_weight[None, :] * np.repeat(np.sqrt(factor), 3, axis=1)

@@ -163,7 +163,7 @@ def right_arm_clearance(model: mujoco.MjModel) -> Clearance:
     """The right arm's collision geoms against the violin's (the pairs the penetration check
     counts), :data:`RIGHT_ARM_CLEARANCE_M` apart (the grip's fingers are kept clear by the bow
     placement, :func:`violinist.sim.bow_placement.placement_clearance`)."""
-    return Clearance(pairs=_violin_pairs(model, "right_arm"), margin_m=RIGHT_ARM_CLEARANCE_M,
+    return Clearance(pairs=_violin_pairs(model, "right_arm")[0], margin_m=RIGHT_ARM_CLEARANCE_M,
                      weight=RIGHT_ARM_CLEARANCE_WEIGHT)
 
 
@@ -199,29 +199,27 @@ def _left_hand_pairs(model: mujoco.MjModel, margin: float
     (:func:`violinist.sim.checks.penetration_allowances`), and for a finger's distal phalanx,
     whose pad presses its string onto the fingerboard, ``margin`` besides (the pad's flesh
     may give its whole allowance; the other phalanges stay ``margin`` short of it)."""
-    pairs, keep, pads = [], [], []
-    checked = penetration_pairs(model, digit_parts=("left_arm",))
-    for k, (a, b) in enumerate(checked):
-        names = {geom_part(model.geom(g).name): model.geom(g).name for g in (a, b)}
-        if set(names) != {"left_arm", "violin"}:
-            continue
-        hand = names["left_arm"]
-        pairs.append((hand, names["violin"]))
-        keep.append(k)
-        pads.append(is_digit_geom(hand) and hand.endswith("_distal")
-                    and hand[len("left_arm_"):].split("_")[0] in LEFT_FINGERS)
-    allowances = penetration_allowances(model, checked[keep]) if keep else np.zeros(0)
-    allowances = allowances + np.where(np.array(pads, dtype=bool) & (allowances > 0), margin, 0.0)
-    return tuple(pairs), tuple(float(x) for x in allowances)
+    pairs, ids = _violin_pairs(model, "left_arm", digit_parts=("left_arm",))
+    pads = np.array([is_digit_geom(hand) and hand.endswith("_distal")
+                     and hand[len("left_arm_"):].split("_")[0] in LEFT_FINGERS
+                     for hand, _ in pairs], dtype=bool)
+    allowances = penetration_allowances(model, ids)
+    allowances = allowances + np.where(pads & (allowances > 0), margin, 0.0)
+    return pairs, tuple(float(x) for x in allowances)
 
 
-def _violin_pairs(model: mujoco.MjModel, part: str) -> tuple[tuple[str, str], ...]:
-    pairs = []
-    for a, b in penetration_pairs(model, digit_parts=()):  # the arms' collision geoms
+def _violin_pairs(model: mujoco.MjModel, part: str, digit_parts: tuple[str, ...] = ()
+                  ) -> tuple[tuple[tuple[str, str], ...], np.ndarray]:
+    """The penetration check's pairs (its digits those of ``digit_parts``) of a geom of
+    ``part`` and one of the violin, as (part's geom, violin's geom) names and as geom ids
+    (P, 2) in the check's order."""
+    pairs, ids = [], []
+    for a, b in penetration_pairs(model, digit_parts=digit_parts):
         names = {geom_part(model.geom(g).name): model.geom(g).name for g in (a, b)}
         if set(names) == {part, "violin"}:
             pairs.append((names[part], names["violin"]))
-    return tuple(pairs)
+            ids.append((a, b))
+    return tuple(pairs), np.array(ids, dtype=int).reshape(-1, 2)
 
 
 def _check_thorax_carries_violin_and_arms(model: mujoco.MjModel) -> None:

@@ -516,15 +516,8 @@ def write_video(path: str | os.PathLike[str], frames: Iterable[np.ndarray], *,
                     audio_codec=None if audio_path is None else AUDIO_CODEC)
                 writer.send(None)  # starts ffmpeg, which keeps the log as its stderr
             encoder = _encoder_process(writer)
-            n_frames = 0
-            for frame in frames:
-                _check_frame(frame, n_frames, height, width)
-                try:
-                    writer.send(np.ascontiguousarray(frame))
-                except OSError as exc:
-                    raise RenderError(f"ffmpeg stopped while writing {path}: "
-                                      f"{_encoder_message(log, encoder)}") from exc
-                n_frames += 1
+            n_frames = _feed_encoder(frames, lambda f: writer.send(np.ascontiguousarray(f)),
+                                     height, width, str(path), log, encoder)
             if n_frames == 0:
                 raise RenderError(f"no frames to write to {path.name}")
             writer.close()
@@ -545,6 +538,22 @@ def write_video(path: str | os.PathLike[str], frames: Iterable[np.ndarray], *,
             if log is not None:
                 log.close()
     return path
+
+
+def _feed_encoder(frames: Iterable[np.ndarray], write: Callable[[np.ndarray], object],
+                  height: int, width: int, name: str, log, encoder) -> int:
+    """Check each frame's shape and ``write`` it to the encoder; a broken pipe becomes a
+    RenderError naming ``name`` with the encoder's log. Returns the frames written."""
+    n_frames = 0
+    for frame in frames:
+        _check_frame(frame, n_frames, height, width)
+        try:
+            write(frame)
+        except OSError as exc:
+            raise RenderError(f"ffmpeg stopped while writing {name}: "
+                              f"{_encoder_message(log, encoder)}") from exc
+        n_frames += 1
+    return n_frames
 
 
 def _encoder_process(writer: Iterator) -> subprocess.Popen | None:
@@ -872,18 +881,12 @@ def encode_segment(frames: Iterable[np.ndarray], path: Path, *, size: tuple[int,
     name = name or path.name
     log = None if verbose() else tempfile.TemporaryFile()
     encoder = None
-    n_frames = 0
     try:
         encoder = subprocess.Popen(x264_segment_command(path, size, fps), stdin=subprocess.PIPE,
                                    stdout=subprocess.DEVNULL, stderr=log, process_group=0)
-        for frame in frames:
-            _check_frame(frame, n_frames, height, width)
-            try:
-                encoder.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
-            except OSError as exc:
-                raise RenderError(f"ffmpeg stopped while writing {name}: "
-                                  f"{_encoder_message(log, encoder)}") from exc
-            n_frames += 1
+        n_frames = _feed_encoder(
+            frames, lambda f: encoder.stdin.write(memoryview(np.ascontiguousarray(f)).cast("B")),
+            height, width, name, log, encoder)
         if n_frames == 0:
             raise RenderError(f"no frames to write to {name}")
         try:
