@@ -3,7 +3,8 @@ hung from a mocap mount, its simulation step, joint limits and position actuator
 
 - :func:`build_arm_model`: the body's thorax (with the violin and the right arm, bow in hand)
   cut out of ``violinist.xml`` with MjSpec and attached to a mocap body ``mount`` placed at the
-  right shoulder; 7 hinge joints with the body's ranges, damping and position actuators.
+  right shoulder; 7 hinge joints with the body's ranges, damping and position actuators (the
+  bow hand's grip joints are left out: the bow stays as the grip is drawn).
 - :class:`ArmSim`: one model + data with the few operations a rollout needs (state, mount,
   one control step of :data:`SUBSTEPS` physics steps, points in the mount frame, the
   actuators' range), shared by every task, the environment, the IK baseline and the rollouts.
@@ -31,6 +32,7 @@ import violinist.assets
 from violinist.models.errors import SkeletonError, ViolinistError
 from violinist.models.skeleton import JOINT_INDEX, SkeletonSequence, as_joints
 from violinist.sim.body import MODEL_FILE, PHYSICS_TIMESTEP, RIGHT_ARM_JOINTS, BodyScale, Violinist
+from violinist.sim.bow_grip import GRIP_JOINTS
 from violinist.sim.mjcf import named_id
 
 SUBSTEPS = 20
@@ -121,6 +123,11 @@ def build_arm_model(*, scale: BodyScale | None = None,
             frame.attach_body(body.body(CUT_BODY), "", "")
             for name in DROPPED_BODIES:
                 arm.delete(arm.body(name))
+            for name in GRIP_JOINTS:  # the bow stays fixed in the hand, as the grip is drawn
+                holder = arm.joint(name).parent  # with its token mass: the hand's carries it
+                holder.mass, holder.inertia = 0.0, np.zeros(3)
+                arm.delete(arm.actuator(name))
+                arm.delete(arm.joint(name))
             for b in arm.bodies:
                 if not gravity_compensation:
                     b.gravcomp = 0.0

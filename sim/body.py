@@ -59,6 +59,8 @@ PHALANGES: tuple[str, ...] = ("metacarpal", "proximal", "middle", "distal")
 """The bones of a digit that carry a geom (the thumb's metacarpal, proximal and distal)."""
 
 HOME_KEY = "home"
+BOW_BODY = "bow"
+"""The bow's body, held in the right hand's fingers."""
 
 
 class BodyError(ViolinistError):
@@ -378,9 +380,12 @@ def _apply_scale(spec: mujoco.MjSpec, current: BodyScale, target: BodyScale) -> 
         _stretch_contents(spec.body(f"{side}_forearm"),
                           np.array([1.0, 1.0, ratio[f"{long_side}_forearm"]]))
         _stretch_contents(spec.body(f"{side}_hand"), np.full(3, ratio["hand"]))
-        if side == "l":  # the fingers' segments scale with the hand
-            stack = list(spec.body("l_hand").bodies)
-            while stack:
-                child = stack.pop()
-                _stretch_contents(child, np.full(3, ratio["hand"]))
-                stack.extend(child.bodies)
+        # The fingers' and the thumb's segments scale with the hand; the bow they hold
+        # does not (its place in the fingers does).
+        stack = list(spec.body(f"{side}_hand").bodies)
+        while stack:
+            child = stack.pop()
+            if child.name == BOW_BODY:
+                continue
+            _stretch_contents(child, np.full(3, ratio["hand"]))
+            stack.extend(child.bodies)

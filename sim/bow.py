@@ -254,6 +254,12 @@ def _body(model: mujoco.MjModel, name: str) -> int:
 def _named(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return named_id(model, kind, name, BowError)
 
+def bow_holder(model: mujoco.MjModel) -> str:
+    """The name of the body the bow hangs from (the bow hand's fingers)."""
+    frog = named_id(model, mujoco.mjtObj.mjOBJ_SITE, STICK_FROG_SITE, BowError)
+    return model.body(int(model.body_parentid[model.site_bodyid[frog]])).name
+
+
 def stick_track(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bow's stick over poses ``qpos`` (T, nq): its frog end and its tip, (T, 2, 3) metres
     (sites ``bow_frog``, ``bow_tip``), and the bow body's world rotation (T, 3, 3) (x along the

@@ -4,7 +4,11 @@ The right forearm's pronation and the wrist's flexion and deviation leave the ri
 (and elbow) where they are, so neither A2B nor the tracking policy can say how they should
 stand. This step gives them the job a player's hand has: for every frame, damped least squares
 over those three joints moves the hair so that it crosses the chosen string at the sounding
-point (``bridge_distance`` from the bridge), inside the joints' ranges. The string is the
+point (``bridge_distance`` from the bridge), inside the joints' ranges. Where the model has
+the bow hand's grip joints (:mod:`violinist.sim.bow_grip`), the fingers first take their
+stroke's angle for where the hair met the string in the frame before (flexed toward the frog,
+straighter toward the tip), the thumb following, and those three joints place the bow as the
+fingers hold it. The string is the
 planned one where a per-frame plan is given (the bowing plan's string, e.g. the performer's
 ``string`` annotation); elsewhere it is the one whose sounding point is nearest to the hair,
 kept until another is nearer by ``STRING_SWITCH_M`` (no flicker). The bow, the hand (its
@@ -34,6 +38,7 @@ from violinist.models.errors import ViolinistError
 from violinist.models.music import STRINGS
 from violinist.sim.bow import (DEFAULT_BRIDGE_DISTANCE, HAIR_FROG_SITE, HAIR_TIP_SITE, bowing_frame,
                                string_segments)
+from violinist.sim.bow_grip import BowGrip, finger_flex_target
 from violinist.sim.checks import penetration_pairs
 from violinist.sim.ik import Clearance, ClearanceRows
 from violinist.sim.mjcf import named_id
@@ -98,7 +103,8 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
               strings: np.ndarray | None = None,
               double_stops: np.ndarray | None = None,
               clearance: Clearance | None = None,
-              arm_joints: Sequence[str] = ARM_JOINTS, reach: bool = True) -> BowPlacement:
+              arm_joints: Sequence[str] = ARM_JOINTS, reach: bool = True,
+              finger_stroke: bool = True) -> BowPlacement:
     """Place the bow on a string in every frame of ``qpos`` (T, nq); other joints unchanged,
     but for the frames the hand cannot keep clear.
 
@@ -118,7 +124,12 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     inside; not with ``reach`` False, which leaves the arm's reach to the poses given, as the
     refiner tables measure it), their correction eased over :data:`REACH_EASE_FRAMES` frames
     on each side. Each frame starts from the previous frame's hand joints (after a double
-    stop, from its own: the hand's roll across two strings is not carried to one). Raises
+    stop, from its own: the hand's roll across two strings is not carried to one). With
+    ``finger_stroke`` and a model that has the bow hand's grip
+    (:class:`violinist.sim.bow_grip.BowGrip`), each frame's fingers are set first to
+    :func:`violinist.sim.bow_grip.finger_flex_target` of the hair fraction where the previous
+    frame's hair met its string (the first frame: where the hair of the pose given is nearest
+    it), and the thumb from them; without, the grip joints keep the poses' values. Raises
     BowPlacementError for poses or mocap of the wrong shape, a model without ``joints``, or a
     plan of the wrong shape or values.
     """
@@ -132,6 +143,7 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     plan = _planned_strings(strings, T)
     double = _planned_double_stops(double_stops, plan)
     data = mujoco.MjData(model)
+    grip = BowGrip.of(model) if finger_stroke else None
     extra = [j for j in arm_joints if j not in joints and mujoco.mj_name2id(
         model, mujoco.mjtObj.mjOBJ_JOINT, j) >= 0]
     if clearance is None:
@@ -149,6 +161,7 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
     bowed = np.zeros(T, dtype=np.int64)
     gaps = np.zeros(T)
     reached = np.zeros(T, dtype=bool)
+    contact = np.zeros(T)  # hair fraction (0 frog .. 1 tip) where the hair meets its string
 
     def run(poses: np.ndarray, first: int, stop: int) -> None:
         """Place frames ``first`` .. ``stop`` - 1 of ``poses`` into ``placed``, ``bowed``,
@@ -179,6 +192,12 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                 pair_point, pair_along, pair_normal = pair_local[current]
                 point = data.xpos[violin] + rot @ pair_point
                 along, normal = rot @ pair_along, rot @ pair_normal
+            if grip is not None:  # the fingers' stroke for where the hair last met the string
+                fraction = (contact[t - 1] if t > 0 else
+                            _hair_fraction(data, frog, tip, point))
+                data.qpos[grip.fingers] = finger_flex_target(fraction)
+                grip.hold(data.qpos)
+                mujoco.mj_kinematics(model, data)
             # The hair onto the string first; only where that leaves the bow or the hand nearer
             # than the margin to something, on from there with the clearance rows (near the
             # solution their normals are those of the final pose, not of a pose passed on the
@@ -228,6 +247,7 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                     data.qpos[:] = kept
                     mujoco.mj_kinematics(model, data)
             gaps[t] = gap
+            contact[t] = _hair_fraction(data, frog, tip, point)
             hand = data.qpos[qadr].copy()
             placed[t] = data.qpos
             bowed[t] = current
@@ -273,6 +293,13 @@ def _ramped(correction: np.ndarray, reached: np.ndarray, frames: int) -> np.ndar
             if b - 1 + d < T and not reached[b - 1 + d]:
                 out[b - 1 + d] += w * correction[b - 1]
     return out
+
+
+def _hair_fraction(data: mujoco.MjData, frog: int, tip: int, point: np.ndarray) -> float:
+    """Where along the hair (0 its frog end .. 1 its tip end) ``point`` is nearest to it."""
+    h0, h1 = data.site_xpos[frog], data.site_xpos[tip]
+    axis = h1 - h0
+    return min(max(float((point - h0) @ axis) / float(axis @ axis), 0.0), 1.0)
 
 
 def _hair_gap(data: mujoco.MjData, frog: int, tip: int, point: np.ndarray) -> float:

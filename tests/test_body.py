@@ -84,7 +84,9 @@ def test_the_named_bodies_sites_and_geoms_exist(violinist: Violinist) -> None:
                  "r_hand", "bow", "l_upper_arm", "l_forearm", "l_hand", "violin"):
         assert model.body(body).id > 0
     assert model.body("violin").parentid == model.body("thorax").id
-    assert model.body("bow").parentid == model.body("r_hand").id
+    # The bow is held in the right hand's fingers (a body of the hand).
+    assert model.body("bow").parentid == model.body("r_fingers").id
+    assert model.body("r_fingers").parentid == model.body("r_hand").id
     sites = list(JOINT_NAMES) + ["bow_frog", "bow_tip", "bow_hair_frog", "bow_hair_tip",
                                  *LEFT_FINGER_TIPS, "left_thumb_tip"]
     sites += [f"string_{s}_{end}" for s in STRINGS for end in ("nut", "bridge")]

@@ -10,6 +10,7 @@ from violinist.models.skeleton import RIGHT_ELBOW, RIGHT_WRIST
 from violinist.sim.body import Violinist
 from violinist.models.music import STRINGS
 from violinist.sim.bow import bow_contact
+from violinist.sim.bow_grip import GRIP_JOINTS, BowGrip, finger_flex_target
 from violinist.sim.bow_placement import ARM_JOINTS, HAND_JOINTS, BowPlacementError, place_bow
 from violinist.sim.checks import kinematic_report
 from violinist.sim.performer import perform
@@ -43,12 +44,41 @@ def test_wrist_and_elbow_do_not_move_and_limits_hold(scrambled):
     after = body.skeleton_sequence(placed.qpos)
     for joint in (RIGHT_ELBOW, RIGHT_WRIST):
         assert np.abs(after[:, joint] - before[:, joint]).max() < 1e-6
-    adr = body.qpos_addresses(HAND_JOINTS)
-    ranges = body.joint_ranges(HAND_JOINTS)
+    moved = HAND_JOINTS + GRIP_JOINTS  # the hand's, and the bow hand's fingers and thumb
+    adr = body.qpos_addresses(moved)
+    ranges = body.joint_ranges(moved)
     assert np.all(placed.qpos[:, adr] >= ranges[:, 0])
     assert np.all(placed.qpos[:, adr] <= ranges[:, 1])
     others = np.setdiff1d(np.arange(body.model.nq), adr)
     assert np.array_equal(placed.qpos[:, others], qpos[:, others])
+
+
+def test_the_fingers_flex_toward_the_frog_and_straighten_toward_the_tip(scrambled):
+    """The bow hand's fingers take their stroke's angle for where the hair meets the string
+    (within a frame's lag), the thumb follows them, and the hair still meets its string."""
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos)
+    grip = BowGrip(body.model)
+    fraction = []
+    for q in placed.qpos:
+        body.forward(q)
+        fraction.append(bow_contact(body.model, body.data).position)
+    fraction = np.array(fraction)
+    fingers = placed.qpos[:, grip.fingers]
+    assert np.ptp(fraction) > 0.4  # the bow travels: the stroke has something to follow
+    # From the second frame on (the first from the pose given).
+    assert np.abs(fingers - finger_flex_target(fraction))[1:].max() < np.radians(2.0)
+    frog, tip = fraction < np.quantile(fraction, 0.25), fraction > np.quantile(fraction, 0.75)
+    assert fingers[frog].mean() - fingers[tip].mean() > np.radians(5.0)
+    assert np.allclose(grip.hold(placed.qpos.copy()), placed.qpos)  # the thumb follows
+    assert np.median(placed.gap) < 1e-3
+
+
+def test_without_the_finger_stroke_the_grip_keeps_the_poses(scrambled):
+    body, qpos = scrambled
+    placed = place_bow(body.model, qpos, finger_stroke=False)
+    adr = body.qpos_addresses(GRIP_JOINTS)
+    assert np.array_equal(placed.qpos[:, adr], qpos[:, adr])
 
 
 def test_the_arm_reaches_where_the_hand_at_its_limits_falls_short():
@@ -88,7 +118,8 @@ def test_the_arm_moves_only_where_the_hand_cannot_keep_clear_or_reach(scrambled)
     body, qpos = scrambled
     placed = place_bow(body.model, qpos)
     adr = body.qpos_addresses(RIGHT_ARM_JOINTS)
-    others = np.setdiff1d(np.arange(body.model.nq), adr)
+    others = np.setdiff1d(np.arange(body.model.nq),
+                          np.concatenate([adr, body.qpos_addresses(GRIP_JOINTS)]))
     assert np.array_equal(placed.qpos[:, others], qpos[:, others])
     ranges = body.joint_ranges(RIGHT_ARM_JOINTS)
     assert np.all(placed.qpos[:, adr] >= ranges[:, 0])
@@ -304,13 +335,16 @@ def test_a_planned_double_stop_puts_the_hair_on_both_strings():
     names = string_names(np.where(sounding, ann["string"], -1), double & sounding)
     plan = np.asarray(ann["string"], dtype=np.int64)
 
-    def contact(double_stops):
-        placed = place_bow(model, played.qpos, strings=plan, double_stops=double_stops)
+    def contact(double_stops, finger_stroke):
+        placed = place_bow(model, played.qpos, strings=plan, double_stops=double_stops,
+                           finger_stroke=finger_stroke)
         report = kinematic_report(model, placed.qpos, string=names, sounding=sounding)
         assert report["limit_violations"] == 0
         return report["contact_ratio"]
 
-    alone, both = contact(None), contact(double)
+    # The hand as drawn (fingers still): the roll across both strings is the double stops'.
+    alone, both = contact(None, False), contact(double, False)
     assert both >= 0.95 and both > alone + 0.05
+    assert contact(double, True) >= 0.95  # and with the fingers' stroke
     with pytest.raises(BowPlacementError):
         place_bow(model, played.qpos[:3], strings=plan[:3], double_stops=double[:2])

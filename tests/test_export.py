@@ -77,18 +77,26 @@ def played(tmp_path_factory):
     """Two seconds of the performer on the body: its skeleton, bow track and BVH with the bow
     and the hands' finger joints (whose tracks come fourth)."""
     from violinist.models.notes import Note
-    from violinist.sim.bow import stick_track
+    from dataclasses import replace
+
+    from violinist.sim.body import Violinist
+    from violinist.sim.bow import bow_holder, stick_track
+    from violinist.sim.bow_placement import place_bow
     from violinist.sim.hands import hand_tracks
     from violinist.sim.performer import perform
     from violinist.export import BowTrack
 
     notes = [Note(0.1 + 0.4 * i, 0.45 + 0.4 * i, p) for i, p in enumerate((67, 69, 76, 62, 74))]
     performance = perform(notes, num_frames=60)
-    bow = BowTrack(*stick_track(performance.model, performance.qpos))
-    hands = hand_tracks(performance.model, performance.qpos)
-    path = export_skeleton(performance.skeleton, tmp_path_factory.mktemp("bvh") / "take.bvh",
+    # Placed as the pipeline places it: the bow hand's fingers flex and turn the bow.
+    qpos = place_bow(performance.model, performance.qpos).qpos
+    skeleton = replace(performance.skeleton,
+                       joints=Violinist(performance.model).skeleton_sequence(qpos))
+    bow = BowTrack(*stick_track(performance.model, qpos), holder=bow_holder(performance.model))
+    hands = hand_tracks(performance.model, qpos)
+    path = export_skeleton(skeleton, tmp_path_factory.mktemp("bvh") / "take.bvh",
                            bow=bow, hands=hands)
-    return performance.skeleton, bow, path, hands
+    return skeleton, bow, path, hands
 
 
 def test_bvh_carries_the_bow_beside_the_fifteen_joints(played) -> None:
@@ -127,6 +135,30 @@ def test_bvh_carries_the_finger_joints_under_the_wrist(played) -> None:
     assert np.abs(joints - skeleton.joints).max() < 1e-4
     text = path.read_text()
     assert "JOINT l_index_proximal" in text
+
+
+def test_bvh_carries_the_bow_hands_fingers_and_the_bow_in_them(played) -> None:
+    """The bow hand's thumb and fingers are joints under ``right_wrist`` that follow their
+    bodies, and the bow hangs from the fingers: where they flex, its frog and tip stay on the
+    MuJoCo bow's."""
+    from violinist.export import BOW_JOINT, bvh_positions
+
+    _, bow, path, hands = played
+    (right,) = [hand for hand in hands if hand.joint == "right_wrist"]
+    assert {"r_thumb_metacarpal", "r_thumb_proximal", "r_fingers"} <= set(right.names)
+    k = right.names.index("r_fingers")
+    in_hand = np.swapaxes(right.rotations, -1, -2) @ right.segment_rotations[:, k]
+    trace = np.einsum("tij,ij->t", in_hand, in_hand[0])  # of R(t) R(0)^T
+    turned = np.degrees(np.arccos(np.clip((trace - 1) / 2, -1, 1)))
+    assert turned.max() > 5.0  # the fingers flex in the hand: the bow does not follow the wrist
+    positions, _ = bvh_positions(path)
+    for j, name in enumerate(right.names):
+        assert np.abs(positions[name] - right.positions[:, j]).max() < 1e-4, name
+    assert np.abs(positions[BOW_JOINT] - bow.ends[:, 0]).max() < 1e-4
+    assert np.abs(positions[f"{BOW_JOINT}/end"] - bow.ends[:, 1]).max() < 1e-4
+    text = path.read_text()
+    fingers_at = text.index("JOINT r_fingers")
+    assert text.index(f"JOINT {BOW_JOINT}") > fingers_at  # the bow inside the fingers' joint
 
 
 def test_the_bow_track_must_fit_the_skeleton(played, tmp_path) -> None:

@@ -291,8 +291,11 @@ def test_a2b_source_exports_are_unchanged(refine, name, tmp_path):
         before = {n for n in bvh_positions(baseline)[0] if not n.endswith("/end")}
         model = load_model()
         fingers = {model.body(b).name for hand in HAND_BODIES for b in hand_segments(model, hand)}
-        assert fingers and before == set(JOINT_NAMES) | {BOW_JOINT} | fingers
-        assert joints == before
+        # The baseline predates the bow hand's joints: it has every other joint.
+        bow_hand = {"r_thumb_metacarpal", "r_thumb_proximal", "r_fingers"}
+        assert bow_hand <= fingers and not bow_hand & before
+        assert before == set(JOINT_NAMES) | {BOW_JOINT} | (fingers - bow_hand)
+        assert joints == before | bow_hand
 
 
 def test_a2b_fingers_beside_the_policy_give_the_same_motion(tmp_path, monkeypatch):

@@ -4,13 +4,16 @@
 notes and score sources the performer's plan: string, double stop, bow direction, bow
 position, bow speed, sounding, pitch, finger position, left-hand string; as ``violinist
 synth`` writes them); ``.bvh`` holds the 15 joints and, when a :class:`BowTrack` is given,
-the bow: a joint ``bow`` under ``right_wrist`` at the stick's frog end, its End Site at the
-stick's tip, turning as the MuJoCo bow body turns (the 15 joints' positions are unchanged by
-it; only ``right_wrist``, a leaf before, now turns toward the frog); and, for each
+the bow: a joint ``bow`` at the stick's frog end, its End Site at the stick's tip, turning as
+the MuJoCo bow body turns, under the segment that holds it (the bow hand's fingers,
+``r_fingers``, when the right hand's track is given) or else under ``right_wrist`` (the 15
+joints' positions are unchanged by it; only ``right_wrist``, a leaf before, now turns toward
+the frog); and, for each
 :class:`violinist.sim.hands.HandTrack`, every body a hinge joint moves under the hand (the
 left hand's finger and thumb segments, named as their MuJoCo bodies: ``l_index_proximal``,
 ``l_index_middle``, ``l_index_distal`` ..) as joints under the wrist, each turning as its body
-(the wrist then turns as the hand body), the fingertips as End Sites. ``.npz`` and ``.json``
+(the wrist then turns as the hand body), the fingertips as End Sites; the right hand's
+thumb segments and its fingers' segment ``r_fingers`` the same way. ``.npz`` and ``.json``
 keep the 15 joints only.
 
 BVH: the 15-joint hierarchy of violinist.models.skeleton (root ``hip`` with position channels, every
@@ -58,10 +61,13 @@ class ExportError(ViolinistError):
 class BowTrack:
     """The bow as a rigid track: ``ends`` (T, 2, 3) metres, the stick's frog end and tip, and
     ``rotations`` (T, 3, 3), the bow body's world rotation (e.g. from
-    :func:`violinist.sim.bow.stick_track`)."""
+    :func:`violinist.sim.bow.stick_track`); ``holder``, the body the bow hangs from (e.g. the
+    bow hand's fingers, :func:`violinist.sim.bow.bow_holder`): where a hand track has that
+    segment, the BVH's bow joint hangs from it, else from the wrist."""
 
     ends: np.ndarray
     rotations: np.ndarray
+    holder: str = ""
 
     def __post_init__(self) -> None:
         ends, rotations = np.asarray(self.ends), np.asarray(self.rotations)
@@ -235,6 +241,7 @@ def to_bvh(sequence: SkeletonSequence, *, bow: BowTrack | None = None,
             parent_r = rots[t, PARENTS[wrist]]
             rots[t, wrist] = _swing(parent_r @ bow_offset, ends[t, 0] - joints[t, wrist]) \
                 @ parent_r
+    holder: tuple[int, int] | None = None  # (wrist, segment) the bow hangs from
     by_wrist: dict[int, tuple[HandTrack, np.ndarray]] = {}
     for hand in hands:
         if len(hand.rotations) != len(joints):
@@ -246,6 +253,10 @@ def to_bvh(sequence: SkeletonSequence, *, bow: BowTrack | None = None,
         rots[:, w] = hand.rotations @ hand.rotations[0].T
         by_wrist[w] = (hand, hand.segment_rotations @ np.swapaxes(hand.segment_rotations[:1],
                                                                   -1, -2))
+        if bow is not None and w == wrist and bow.holder in hand.names:
+            k = hand.names.index(bow.holder)
+            holder = (w, k)
+            bow_offset = ends[0, 0] - hand.positions[0, k]
     lines = ["HIERARCHY"]
     nodes: list[tuple] = []  # file order: ("joint", j) | ("bow",) | ("segment", wrist, k)
 
@@ -280,7 +291,10 @@ def to_bvh(sequence: SkeletonSequence, *, bow: BowTrack | None = None,
         def body(pad: str, depth: int) -> None:
             for c in kids:
                 emit_segment(w, c, depth + 1)
-            if not kids:
+            if holder == (w, k):
+                emit(BOW_JOINT, bow_offset, False, depth + 1, ("bow",),
+                     lambda p, _: end_site(p, stick))
+            elif not kids:
                 end_site(pad, hand.ends[0, k] - hand.positions[0, k])
 
         emit(hand.names[k], hand.positions[0, k] - start, False, depth, ("segment", w, k), body)
@@ -289,7 +303,7 @@ def to_bvh(sequence: SkeletonSequence, *, bow: BowTrack | None = None,
         def body(pad: str, depth: int) -> None:
             for k in _CHILDREN[j]:
                 emit_joint(k, depth + 1)
-            if j == wrist and bow is not None:
+            if j == wrist and bow is not None and holder is None:
                 emit(BOW_JOINT, bow_offset, False, depth + 1, ("bow",),
                      lambda p, _: end_site(p, stick))
             if j in by_wrist:
@@ -313,7 +327,9 @@ def to_bvh(sequence: SkeletonSequence, *, bow: BowTrack | None = None,
                 parent_r = rots[t, PARENTS[j]] if PARENTS[j] >= 0 else np.eye(3)
                 local = parent_r.T @ rots[t, j]
             elif node[0] == "bow":
-                local = rots[t, wrist].T @ bow_world[t]
+                parent_r = (rots[t, wrist] if holder is None
+                            else by_wrist[holder[0]][1][t, holder[1]])
+                local = parent_r.T @ bow_world[t]
             else:
                 _, w, k = node
                 hand, segment_r = by_wrist[w]

@@ -567,10 +567,10 @@ def export_analysis(analysis: Analysis, path: str | Path, model: "mujoco.MjModel
 
     bow, hands = None, []
     if Path(path).suffix.lower() == ".bvh":
-        from violinist.sim.bow import stick_track
+        from violinist.sim.bow import bow_holder, stick_track
         from violinist.sim.hands import hand_tracks
 
-        bow = BowTrack(*stick_track(model, analysis.qpos))
+        bow = BowTrack(*stick_track(model, analysis.qpos), holder=bow_holder(model))
         hands = hand_tracks(model, analysis.qpos)
     return export_skeleton(analysis.skeleton, path, bow=bow, hands=hands)
 

@@ -163,6 +163,23 @@
           <!-- AAOS: thumb IP flexion 80, hyperextension 20 degrees. -->
           <joint axis="0 -1 0" range="-0.3491 1.3963"/>
         </default>
+        <default class="bow_fingers_mcp">
+          <!-- The bow hand's four fingers flex together at the knuckles (the "finger stroke"),
+               carrying the bow: 0 is the grip as drawn; 20 degrees straighter to 10 more
+               flexed (past that the thumb, its tip held under the stick, runs out of reach)
+               stays inside the AAOS MCP range above. Flexion toward the palm (+x). -->
+          <joint axis="0 -0.9615 -0.2747" range="-0.3491 0.1745"/>
+        </default>
+        <default class="bow_thumb_cmc">
+          <!-- The bow hand's thumb keeps its tip where it rests under the stick as the fingers
+               turn the bow (violinist.sim.bow_grip): the CMC's two axes (in the thumb's plane
+               and out of it) +-25 degrees and the MCP +-20 degrees about the grip as drawn,
+               inside AAOS's CMC abduction 70 and MCP flexion 50 degrees. -->
+          <joint axis="0.8447 -0.4405 0.3040" range="-0.4363 0.4363"/>
+        </default>
+        <default class="bow_thumb_mcp">
+          <joint axis="0.8447 -0.4405 0.3040" range="-0.3491 0.3491"/>
+        </default>
       </default>
 
       <default class="string">
@@ -420,8 +437,8 @@
                 <geom name="right_arm_palm" class="visual" type="ellipsoid" size="0.017 0.045 0.055"
                       pos="0 0 -0.05" material="skin"/>
                 <!--
-                  The bow grip (Franco-Belgian placement along the stick, the fingers fixed to
-                  the hand as the bow is): thumb bent, its tip under the stick at the front of
+                  The bow grip (Franco-Belgian placement along the stick; the four fingers
+                  and the bow turn together at the knuckles, the thumb follows): thumb bent, its tip under the stick at the front of
                   the frog; middle finger over the stick opposite the thumb, ring finger over
                   the frog, little finger curved on top of the stick by the frog, index over
                   the stick toward the tip. Phalanges as capsules from each joint to the next
@@ -430,69 +447,91 @@
                   puts it (see README.md). Every phalanx rests on the bow or clears it:
                   tests/test_bow_grip.py.
                 -->
-                <geom name="right_arm_index_proximal" class="visual" type="capsule" size="0.0085"
-                      fromto="0.0040 -0.0240 -0.1000 -0.0334 -0.0383 -0.0997" material="skin"/>
-                <geom name="right_arm_index_middle" class="visual" type="capsule" size="0.0078"
-                      fromto="-0.0334 -0.0383 -0.0997 -0.0266 -0.0504 -0.1193" material="skin"/>
-                <geom name="right_arm_index_distal" class="visual" type="capsule" size="0.0072"
-                      fromto="-0.0266 -0.0504 -0.1193 -0.0130 -0.0544 -0.1082" material="skin"/>
-                <geom name="right_arm_middle_proximal" class="visual" type="capsule" size="0.0088"
-                      fromto="0.0040 -0.0090 -0.0960 -0.0263 -0.0403 -0.1020" material="skin"/>
-                <geom name="right_arm_middle_middle" class="visual" type="capsule" size="0.0080"
-                      fromto="-0.0263 -0.0403 -0.1020 -0.0083 -0.0452 -0.1228" material="skin"/>
-                <geom name="right_arm_middle_distal" class="visual" type="capsule" size="0.0074"
-                      fromto="-0.0083 -0.0452 -0.1228 0.0036 -0.0352 -0.1118" material="skin"/>
-                <geom name="right_arm_ring_proximal" class="visual" type="capsule" size="0.0083"
-                      fromto="0.0040 0.0090 -0.0930 0.0352 0.0307 -0.1084" material="skin"/>
-                <geom name="right_arm_ring_middle" class="visual" type="capsule" size="0.0076"
-                      fromto="0.0352 0.0307 -0.1084 0.0494 0.0077 -0.1083" material="skin"/>
-                <geom name="right_arm_ring_distal" class="visual" type="capsule" size="0.0070"
-                      fromto="0.0494 0.0077 -0.1083 0.0380 0.0036 -0.0936" material="skin"/>
-                <geom name="right_arm_little_proximal" class="visual" type="capsule" size="0.0072"
-                      fromto="0.0040 0.0250 -0.0860 0.0293 0.0377 -0.1009" material="skin"/>
-                <geom name="right_arm_little_middle" class="visual" type="capsule" size="0.0066"
-                      fromto="0.0293 0.0377 -0.1009 0.0398 0.0265 -0.0898" material="skin"/>
-                <geom name="right_arm_little_distal" class="visual" type="capsule" size="0.0062"
-                      fromto="0.0398 0.0265 -0.0898 0.0435 0.0271 -0.0732" material="skin"/>
-                <geom name="right_arm_thumb_metacarpal" class="visual" type="capsule" size="0.0100"
-                      fromto="0.0140 -0.0220 -0.0300 0.0020 -0.0564 -0.0465" material="skin"/>
-                <geom name="right_arm_thumb_proximal" class="visual" type="capsule" size="0.0085"
-                      fromto="0.0020 -0.0564 -0.0465 0.0176 -0.0436 -0.0713" material="skin"/>
-                <geom name="right_arm_thumb_distal" class="visual" type="capsule" size="0.0066"
-                      fromto="0.0176 -0.0436 -0.0713 0.0206 -0.0179 -0.0739" material="skin"/>
                 <geom name="right_arm_hand_collision" class="collision" type="box"
                       size="0.013 0.042 0.06" pos="0 0 -0.06"/>
-                <!--
-                  The bow, held at its frog across the fingers, hair on the palm side. Bow
-                  frame: x along the stick from the frog end to the tip, z from the hair to
-                  the stick. The stick runs toward the thumb side (-y), 12 deg toward the
-                  fingertips, and leaves the hand between thumb and index, 49 deg out of the
-                  palm plane; the grip point, 0.06 m along the stick, lies 8 cm from the wrist
-                  on the palm side. This hold lets the 7 arm joints carry the whole hair along
-                  every string (the fingers' own bowing motion is not modelled).
-                -->
-                <body name="bow" pos="0.0733 0.0385 -0.0718"
-                      xyaxes="-0.7547 -0.6417 -0.1364 0 -0.2079 0.9781" gravcomp="1">
-                  <!-- 60 g, balance point 0.24 m from the frog end. -->
-                  <inertial pos="0.24 0 0.0" mass="0.06" diaginertia="0.000003 0.0028 0.0028"/>
-                  <site name="bow_frog" pos="0 0 0" size="0.003"/>
-                  <site name="bow_tip" pos="0.75 0 0" size="0.003"/>
-                  <!-- Hair 650 mm, from the frog (0.07 m) to the head (0.72 m), 14 mm below
-                       the stick; ribbon 10 mm wide, 0.5 mm thick. -->
-                  <site name="bow_hair_frog" pos="0.07 0 -0.014" size="0.002"/>
-                  <site name="bow_hair_tip" pos="0.72 0 -0.014" size="0.002"/>
-                  <geom name="bow_stick" class="visual" type="capsule" size="0.0042"
-                        fromto="0 0 0 0.75 0 0" material="pernambuco"/>
-                  <geom name="bow_frog_block" class="visual" type="box" size="0.025 0.0065 0.008"
-                        pos="0.045 0 -0.008" material="ebony"/>
-                  <geom name="bow_head" class="visual" type="box" size="0.012 0.004 0.008"
-                        pos="0.732 0 -0.007" material="pernambuco"/>
-                  <geom name="bow_hair" class="visual" type="box" size="0.325 0.005 0.00025"
-                        pos="0.395 0 -0.014" material="horsehair"/>
-                  <geom name="bow_stick_collision" class="collision" type="capsule"
-                        size="0.0042" fromto="0.03 0 0 0.75 0 0"/>
-                  <geom name="bow_frog_collision" class="collision" type="box"
-                        size="0.025 0.0065 0.008" pos="0.045 0 -0.008"/>
+                <body name="r_thumb_metacarpal" pos="0.0140 -0.0220 -0.0300" gravcomp="1">
+                  <inertial pos="0 0 0" mass="0.001" diaginertia="1e-8 1e-8 1e-8"/>
+                  <joint name="r_thumb_cmc" class="bow_thumb_cmc"/>
+                  <joint name="r_thumb_cmc_abd" class="bow_thumb_cmc" axis="0.4432 0.2573 -0.8587"/>
+                  <geom name="right_arm_thumb_metacarpal" class="visual" type="capsule" size="0.0100"
+                        fromto="0 0 0 -0.0120 -0.0344 -0.0165" material="skin"/>
+                  <body name="r_thumb_proximal" pos="-0.0120 -0.0344 -0.0165" gravcomp="1">
+                    <inertial pos="0 0 -0.01" mass="0.001" diaginertia="1e-8 1e-8 1e-8"/>
+                    <joint name="r_thumb_mcp" class="bow_thumb_mcp"/>
+                    <geom name="right_arm_thumb_proximal" class="visual" type="capsule" size="0.0085"
+                          fromto="0.0000 0.0000 0.0000 0.0156 0.0128 -0.0248" material="skin"/>
+                    <geom name="right_arm_thumb_distal" class="visual" type="capsule" size="0.0066"
+                          fromto="0.0156 0.0128 -0.0248 0.0186 0.0385 -0.0274" material="skin"/>
+                    <site name="right_thumb_tip" pos="0.0186 0.0385 -0.0274" size="0.003"/>
+                  </body>
+                </body>
+                <body name="r_fingers" pos="0.004 0.0005 -0.093" gravcomp="1">
+                  <!--
+                    The four fingers and the bow they hold turn together about the knuckle
+                    line (index to little MCP), as a player's fingers flex at the frog and
+                    straighten toward the tip; the bow placement sets the angle
+                    (violinist.sim.bow_grip). The hand's inertial above carries the fingers'
+                    mass (Winter's hand segment includes them): these bodies hold a token mass.
+                  -->
+                  <inertial pos="0 0 -0.02" mass="0.002" diaginertia="1e-7 1e-7 1e-7"/>
+                  <joint name="r_fingers_mcp" class="bow_fingers_mcp"/>
+                  <geom name="right_arm_index_proximal" class="visual" type="capsule" size="0.0085"
+                        fromto="0.0000 -0.0245 -0.0070 -0.0374 -0.0388 -0.0067" material="skin"/>
+                  <geom name="right_arm_index_middle" class="visual" type="capsule" size="0.0078"
+                        fromto="-0.0374 -0.0388 -0.0067 -0.0306 -0.0509 -0.0263" material="skin"/>
+                  <geom name="right_arm_index_distal" class="visual" type="capsule" size="0.0072"
+                        fromto="-0.0306 -0.0509 -0.0263 -0.0170 -0.0549 -0.0152" material="skin"/>
+                  <geom name="right_arm_middle_proximal" class="visual" type="capsule" size="0.0088"
+                        fromto="0.0000 -0.0095 -0.0030 -0.0303 -0.0408 -0.0090" material="skin"/>
+                  <geom name="right_arm_middle_middle" class="visual" type="capsule" size="0.0080"
+                        fromto="-0.0303 -0.0408 -0.0090 -0.0123 -0.0457 -0.0298" material="skin"/>
+                  <geom name="right_arm_middle_distal" class="visual" type="capsule" size="0.0074"
+                        fromto="-0.0123 -0.0457 -0.0298 -0.0004 -0.0357 -0.0188" material="skin"/>
+                  <geom name="right_arm_ring_proximal" class="visual" type="capsule" size="0.0083"
+                        fromto="0.0000 0.0085 0.0000 0.0312 0.0302 -0.0154" material="skin"/>
+                  <geom name="right_arm_ring_middle" class="visual" type="capsule" size="0.0076"
+                        fromto="0.0312 0.0302 -0.0154 0.0454 0.0072 -0.0153" material="skin"/>
+                  <geom name="right_arm_ring_distal" class="visual" type="capsule" size="0.0070"
+                        fromto="0.0454 0.0072 -0.0153 0.0340 0.0031 -0.0006" material="skin"/>
+                  <geom name="right_arm_little_proximal" class="visual" type="capsule" size="0.0072"
+                        fromto="0.0000 0.0245 0.0070 0.0253 0.0372 -0.0079" material="skin"/>
+                  <geom name="right_arm_little_middle" class="visual" type="capsule" size="0.0066"
+                        fromto="0.0253 0.0372 -0.0079 0.0358 0.0260 0.0032" material="skin"/>
+                  <geom name="right_arm_little_distal" class="visual" type="capsule" size="0.0062"
+                        fromto="0.0358 0.0260 0.0032 0.0395 0.0266 0.0198" material="skin"/>
+                  <site name="right_fingers_tip" pos="-0.0083 -0.0452 -0.0298" size="0.003"/>
+                  <!--
+                    The bow, held at its frog across the fingers, hair on the palm side. Bow
+                    frame: x along the stick from the frog end to the tip, z from the hair to
+                    the stick. The stick runs toward the thumb side (-y), 12 deg toward the
+                    fingertips, and leaves the hand between thumb and index, 49 deg out of the
+                    palm plane; the grip point, 0.06 m along the stick, lies 8 cm from the wrist
+                    on the palm side. This hold lets the 7 arm joints carry the whole hair along
+                    every string; the fingers' joint turns it about the knuckles (above).
+                  -->
+                  <body name="bow" pos="0.0693 0.0380 0.0212"
+                        xyaxes="-0.7547 -0.6417 -0.1364 0 -0.2079 0.9781" gravcomp="1">
+                    <!-- 60 g, balance point 0.24 m from the frog end. -->
+                    <inertial pos="0.24 0 0.0" mass="0.06" diaginertia="0.000003 0.0028 0.0028"/>
+                    <site name="bow_frog" pos="0 0 0" size="0.003"/>
+                    <site name="bow_tip" pos="0.75 0 0" size="0.003"/>
+                    <!-- Hair 650 mm, from the frog (0.07 m) to the head (0.72 m), 14 mm below
+                         the stick; ribbon 10 mm wide, 0.5 mm thick. -->
+                    <site name="bow_hair_frog" pos="0.07 0 -0.014" size="0.002"/>
+                    <site name="bow_hair_tip" pos="0.72 0 -0.014" size="0.002"/>
+                    <geom name="bow_stick" class="visual" type="capsule" size="0.0042"
+                          fromto="0 0 0 0.75 0 0" material="pernambuco"/>
+                    <geom name="bow_frog_block" class="visual" type="box" size="0.025 0.0065 0.008"
+                          pos="0.045 0 -0.008" material="ebony"/>
+                    <geom name="bow_head" class="visual" type="box" size="0.012 0.004 0.008"
+                          pos="0.732 0 -0.007" material="pernambuco"/>
+                    <geom name="bow_hair" class="visual" type="box" size="0.325 0.005 0.00025"
+                          pos="0.395 0 -0.014" material="horsehair"/>
+                    <geom name="bow_stick_collision" class="collision" type="capsule"
+                          size="0.0042" fromto="0.03 0 0 0.75 0 0"/>
+                    <geom name="bow_frog_collision" class="collision" type="box"
+                          size="0.025 0.0065 0.008" pos="0.045 0 -0.008"/>
+                  </body>
                 </body>
               </body>
             </body>
@@ -663,6 +702,10 @@
     <position name="r_forearm_pro" joint="r_forearm_pro" class="wrist"/>
     <position name="r_wrist_flex" joint="r_wrist_flex" class="wrist"/>
     <position name="r_wrist_dev" joint="r_wrist_dev" class="wrist"/>
+    <position name="r_thumb_cmc" joint="r_thumb_cmc" class="finger"/>
+    <position name="r_thumb_cmc_abd" joint="r_thumb_cmc_abd" class="finger"/>
+    <position name="r_thumb_mcp" joint="r_thumb_mcp" class="finger"/>
+    <position name="r_fingers_mcp" joint="r_fingers_mcp" class="finger"/>
     <position name="l_shoulder_flex" joint="l_shoulder_flex" class="shoulder"/>
     <position name="l_shoulder_abd" joint="l_shoulder_abd" class="shoulder"/>
     <position name="l_shoulder_rot" joint="l_shoulder_rot" class="shoulder"/>
@@ -697,15 +740,16 @@
          their notes in first position, the head turned to the left with the jaw on the chinrest. Solved with violinist.sim.ik
          from the bowing frame of violinist.sim.bow and, for the left hand, its arm, fingers
          and thumb together, kept clear of the violin as the performer keeps them (README.md).
-         Order: spine (3), neck (3), right arm (7), left arm (7), the left fingers (index,
+         Order: spine (3), neck (3), right arm (7), the bow hand's thumb (3) and fingers (1),
+         left arm (7), the left fingers (index,
          middle, ring, little: MCP, abduction, PIP, DIP each), the left thumb (3). -->
     <key name="home"
          qpos="0.0000 0.0000 0.0000 -0.0480 0.0490 0.3393 0.9960 0.3093 0.7610 1.7754 1.0047
-               0.6464 0.2031 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
+               0.6464 0.2031 0.0000 0.0000 0.0000 0.0000 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
                1.0943 0.8809 0.6257 -0.1473 1.3320 0.7114 0.8747 0.1599 1.2248 0.6109 1.5708
                0.1159 0.3771 0.0170 0.0000 0.8727 1.1000"
          ctrl="0.0000 0.0000 0.0000 -0.0480 0.0490 0.3393 0.9960 0.3093 0.7610 1.7754 1.0047
-               0.6464 0.2031 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
+               0.6464 0.2031 0.0000 0.0000 0.0000 0.0000 1.1291 -0.3691 -0.8745 1.8774 -1.3963 -0.5937 -0.5236 0.5637 -0.0699
                1.0943 0.8809 0.6257 -0.1473 1.3320 0.7114 0.8747 0.1599 1.2248 0.6109 1.5708
                0.1159 0.3771 0.0170 0.0000 0.8727 1.1000"/>
   </keyframe>
