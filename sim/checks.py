@@ -257,6 +257,16 @@ def digit_penetration(model: mujoco.MjModel, qpos: np.ndarray, parts: Sequence[s
     the hands ``parts`` alone (the pairs that hold one of them), on a motion ``qpos`` (T, nq):
     ``frames`` (frames with a phalanx deeper than ``penetration_depth`` m, less its
     allowance), ``worst`` (m), ``pairs`` (names)."""
+    depths, bad = digit_depths(model, qpos, parts, penetration_depth=penetration_depth)
+    return {"frames": int(np.count_nonzero(depths)), "worst": float(depths.max(initial=0.0)),
+            "pairs": sorted(bad)}
+
+
+def digit_depths(model: mujoco.MjModel, qpos: np.ndarray, parts: Sequence[str], *,
+                 penetration_depth: float = PENETRATION_DEPTH) -> tuple[np.ndarray, set[str]]:
+    """Per frame of ``qpos`` (T, nq), the deepest penetration (m, overlap less allowance) of a
+    finger or thumb phalanx of the hands ``parts``, 0 where none is deeper than
+    ``penetration_depth``: (T,) metres, and the names of the pairs that were."""
     qpos = np.asarray(qpos, dtype=np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
         raise ChecksError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
@@ -267,14 +277,12 @@ def digit_penetration(model: mujoco.MjModel, qpos: np.ndarray, parts: Sequence[s
     pairs = pairs[keep]
     allowance = dict(zip(map(tuple, pairs.tolist()), penetration_allowances(model, pairs)))
     data = mujoco.MjData(model)
-    frames, worst, bad = 0, 0.0, set()
-    for q in qpos:
+    depths, bad = np.zeros(len(qpos)), set()
+    for t, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        deepest = _deepest(model, data, pairs, allowance, penetration_depth, bad)
-        frames += deepest > 0.0
-        worst = max(worst, deepest)
-    return {"frames": int(frames), "worst": worst, "pairs": sorted(bad)}
+        depths[t] = _deepest(model, data, pairs, allowance, penetration_depth, bad)
+    return depths, bad
 
 
 def penetration_allowances(model: mujoco.MjModel, pairs: np.ndarray) -> np.ndarray:

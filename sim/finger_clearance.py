@@ -6,7 +6,11 @@ their home angles, which were solved for the home pose's hand: wherever the skel
 the hand elsewhere, phalanges end up inside the neck and the fingerboard.
 :func:`clear_left_fingers` moves the fingers' and the thumb's joints, frame by frame, out by
 the performer's left-hand clearance, each fingertip kept as near as that allows to where the
-fitted pose put it.
+fitted pose put it. Where the fitted wrist puts the knuckles themselves against the neck, so
+that the fingers alone leave a phalanx more than :data:`TURN_DEPTH_M` inside, the hand turns
+too in those frames (forearm pronation, wrist flexion and deviation: the joints that leave the
+wrist point, and so the skeleton's 15 joints, where they are), eased in and out over
+:data:`TURN_EASE_FRAMES` frames.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import violinist.sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
 
 from violinist.sim.body import LEFT_FINGER_TIPS, LEFT_THUMB_JOINTS, Violinist, is_digit_geom
+from violinist.sim.checks import digit_depths
 from violinist.sim.ik import Clearance, track_sites
 from violinist.sim.performer_setup import FINGER_JOINTS, LEFT_CLEARANCE_M, left_hand_clearance
 
@@ -31,21 +36,57 @@ themselves against the neck), in up to twice the time."""
 TIP_WEIGHT = 0.05
 """IK weight of each fingertip's own position against the clearance's
 (:data:`violinist.sim.performer_setup.LEFT_CLEARANCE_WEIGHT`): the fingers give way."""
+HAND_TURN_JOINTS: tuple[str, ...] = ("l_forearm_pro", "l_wrist_flex", "l_wrist_dev")
+"""The left arm's joints that turn the hand about the wrist point."""
+TURN_DEPTH_M = 0.003
+"""A frame whose fingers alone leave a phalanx deeper than this (m, less its allowance) inside
+the violin turns the hand too: below the 5 mm that the evaluation counts."""
+TURN_EASE_FRAMES = 5
+"""Frames on each side of such frames over which the hand's turn comes in and goes out."""
+TURN_STEPS_PER_FRAME = 8
+"""IK iterations per frame where the hand turns."""
+TURN_FIRST_FRAME_STEPS = 40
+"""IK iterations on the first frame of such a run (a motion's first frame may be deep)."""
 
 
 def clear_left_fingers(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     """(T, nq) poses ``qpos`` (T, nq) with only the left fingers' and thumb's joints changed,
     so that their phalanges keep the performer's left-hand clearance from the violin
-    (:func:`violinist.sim.performer_setup.left_hand_clearance`, :data:`LEFT_CLEARANCE_M`)."""
+    (:func:`violinist.sim.performer_setup.left_hand_clearance`, :data:`LEFT_CLEARANCE_M`),
+    and the hand's :data:`HAND_TURN_JOINTS` in and around the frames where that leaves a
+    phalanx deeper than :data:`TURN_DEPTH_M` inside."""
     qpos = np.asarray(qpos, dtype=np.float64)
     violinist = Violinist(model)
     tips = np.stack([violinist.site_positions(q, LEFT_FINGER_TIPS) for q in qpos])
     targets = {site: tips[:, k] for k, site in enumerate(LEFT_FINGER_TIPS)}
-    return track_sites(model, targets, FINGER_JOINTS + LEFT_THUMB_JOINTS, qpos[0],
-                       steps_per_frame=CLEAR_STEPS_PER_FRAME,
-                       first_frame_steps=CLEAR_STEPS_PER_FRAME,
-                       weights={site: TIP_WEIGHT for site in LEFT_FINGER_TIPS},
-                       clearance=_digit_clearance(model), base=qpos)
+    weights = {site: TIP_WEIGHT for site in LEFT_FINGER_TIPS}
+    cleared = track_sites(model, targets, FINGER_JOINTS + LEFT_THUMB_JOINTS, qpos[0],
+                          steps_per_frame=CLEAR_STEPS_PER_FRAME,
+                          first_frame_steps=CLEAR_STEPS_PER_FRAME,
+                          weights=weights, clearance=_digit_clearance(model), base=qpos)
+    deep = digit_depths(model, cleared, ("left_arm",), penetration_depth=TURN_DEPTH_M)[0] > 0
+    if not deep.any():
+        return cleared
+    # The hand turns too where the fingers alone could not clear: each run of such frames,
+    # widened by the ease on both sides, from the cleared pose before it; the turn (and the
+    # fingers' change with it) fades out over the frames after the run's last deep one.
+    turned = cleared.copy()
+    joints = FINGER_JOINTS + LEFT_THUMB_JOINTS + HAND_TURN_JOINTS
+    clearance = left_hand_clearance(model, LEFT_CLEARANCE_M)
+    widened = np.convolve(deep, np.ones(2 * TURN_EASE_FRAMES + 1))[
+        TURN_EASE_FRAMES:TURN_EASE_FRAMES + len(deep)] > 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], widened.astype(np.int8), [0]])))
+    for first, stop in zip(edges[::2], edges[1::2]):
+        run = slice(first, stop)
+        solved = track_sites(model, {site: path[run] for site, path in targets.items()},
+                             joints, cleared[first], steps_per_frame=TURN_STEPS_PER_FRAME,
+                             first_frame_steps=TURN_FIRST_FRAME_STEPS, weights=weights,
+                             clearance=clearance, base=cleared[run])
+        last = first + int(np.flatnonzero(deep[run])[-1])  # the run's last deep frame
+        fade = np.ones(stop - first)
+        fade[last + 1 - first:] = np.linspace(1.0, 0.0, stop - last)[1:]
+        turned[run] = cleared[run] + fade[:, None] * (solved - cleared[run])
+    return turned
 
 
 def _digit_clearance(model: mujoco.MjModel) -> Clearance:

@@ -36,3 +36,36 @@ def test_fingers_already_clear_are_left_as_they_are() -> None:
     violinist = Violinist()
     home = np.repeat(violinist.home_qpos()[None], 2, axis=0)
     np.testing.assert_allclose(clear_left_fingers(violinist.model, home), home, atol=1e-12)
+
+
+def test_where_the_knuckles_reach_the_neck_the_hand_turns_and_the_skeleton_stays(monkeypatch):
+    """The left wrist flexed 0.2 rad more than at home, ramped in and out over 10 frames each:
+    the fingers alone leave a phalanx more than 5 mm inside the violin in 22 of the 50 frames;
+    with the hand's turn (pronation, wrist flexion and deviation) none, the 15 skeleton
+    joints where they were, and the hand as fitted away from those frames and their ease."""
+    import violinist.sim.finger_clearance as finger_clearance
+    from violinist.sim.finger_clearance import HAND_TURN_JOINTS, TURN_EASE_FRAMES
+
+    violinist = Violinist()
+    model = violinist.model
+    home = violinist.home_qpos()
+    bent = home.copy()
+    bent[violinist.qpos_address("l_wrist_flex")] += 0.2
+    ramp = np.concatenate([np.zeros(10), np.linspace(0, 1, 10), np.ones(10),
+                           np.linspace(1, 0, 10), np.zeros(10)])
+    poses = home[None] + ramp[:, None] * (bent - home)[None]
+    turned = clear_left_fingers(model, poses)
+    monkeypatch.setattr(finger_clearance, "TURN_DEPTH_M", np.inf)  # the fingers alone
+    alone = clear_left_fingers(model, poses)
+    assert digit_penetration(model, alone, ("left_arm",), penetration_depth=0.005)["frames"] > 10
+    assert digit_penetration(model, turned, ("left_arm",), penetration_depth=0.005)["frames"] == 0
+    np.testing.assert_array_equal(violinist.skeleton_sequence(turned),
+                                  violinist.skeleton_sequence(poses))
+    moved = violinist.qpos_addresses(FINGER_JOINTS + LEFT_THUMB_JOINTS + HAND_TURN_JOINTS)
+    others = np.setdiff1d(np.arange(model.nq), moved)
+    np.testing.assert_array_equal(turned[:, others], poses[:, others])
+    hand = violinist.qpos_addresses(HAND_TURN_JOINTS)
+    changed = np.flatnonzero(np.abs(turned[:, hand] - poses[:, hand]).max(axis=1) > 0)
+    deep = np.flatnonzero(ramp > 0)
+    assert len(changed) and changed.min() >= deep.min() - TURN_EASE_FRAMES
+    assert changed.max() <= deep.max() + TURN_EASE_FRAMES
