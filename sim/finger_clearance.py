@@ -43,8 +43,9 @@ TURN_DEPTH_M = 0.003
 the violin turns the hand too: below the 5 mm that the evaluation counts."""
 TURN_EASE_FRAMES = 5
 """Frames on each side of such frames over which the hand's turn comes in and goes out."""
-TURN_STEPS_PER_FRAME = 8
-"""IK iterations per frame where the hand turns."""
+TURN_STEPS_PER_FRAME: tuple[int, ...] = (8, 32, 128)
+"""IK iterations per frame where the hand turns: a first pass, then for the frames a pass left
+deep, again with more."""
 TURN_FIRST_FRAME_STEPS = 40
 """IK iterations on the first frame of such a run (a motion's first frame may be deep)."""
 
@@ -64,14 +65,33 @@ def clear_left_fingers(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
                           steps_per_frame=CLEAR_STEPS_PER_FRAME,
                           first_frame_steps=CLEAR_STEPS_PER_FRAME,
                           weights=weights, clearance=_digit_clearance(model), base=qpos)
-    deep = digit_depths(model, cleared, ("left_arm",), penetration_depth=TURN_DEPTH_M)[0] > 0
-    if not deep.any():
-        return cleared
-    # The hand turns too where the fingers alone could not clear: each run of such frames,
-    # widened by the ease on both sides, from the cleared pose before it; the turn (and the
-    # fingers' change with it) fades out over the frames after the run's last deep one.
-    turned = cleared.copy()
+    # The hand turns too where the fingers alone could not clear, with more iterations for the
+    # frames a pass leaves deep (a frame that comes suddenly near the neck needs them).
+    for steps in TURN_STEPS_PER_FRAME:
+        depths = _depths(model, cleared)
+        if not depths.any():
+            break
+        cleared = _turned(model, targets, weights, cleared, depths, steps)
+    return cleared
+
+
+def _depths(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
+    """(T,) m: per frame of ``poses`` the deepest left phalanx (less its allowance) where it is
+    deeper than :data:`TURN_DEPTH_M`, else 0."""
+    return digit_depths(model, poses, ("left_arm",), penetration_depth=TURN_DEPTH_M)[0]
+
+
+def _turned(model: mujoco.MjModel, targets: dict[str, np.ndarray], weights: dict[str, float],
+            poses: np.ndarray, depths: np.ndarray, steps: int) -> np.ndarray:
+    """``poses`` (T, nq) with the fingers, the thumb and the hand's turn solved again, at
+    ``steps`` IK iterations a frame, over each run of deep frames (``depths`` (T,) > 0, from
+    :func:`_depths`) widened by the ease on both sides, from the pose before it; the hand's
+    turn fades out over the frames after the run's last deep one, the fingers solved again
+    over them. A run keeps its new poses only where they leave less depth in it in all."""
+    deep = depths > 0
+    turned = poses.copy()
     joints = FINGER_JOINTS + LEFT_THUMB_JOINTS + HAND_TURN_JOINTS
+    hand = Violinist(model).qpos_addresses(HAND_TURN_JOINTS)
     clearance = left_hand_clearance(model, LEFT_CLEARANCE_M)
     widened = np.convolve(deep, np.ones(2 * TURN_EASE_FRAMES + 1))[
         TURN_EASE_FRAMES:TURN_EASE_FRAMES + len(deep)] > 0
@@ -79,13 +99,25 @@ def clear_left_fingers(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     for first, stop in zip(edges[::2], edges[1::2]):
         run = slice(first, stop)
         solved = track_sites(model, {site: path[run] for site, path in targets.items()},
-                             joints, cleared[first], steps_per_frame=TURN_STEPS_PER_FRAME,
-                             first_frame_steps=TURN_FIRST_FRAME_STEPS, weights=weights,
-                             clearance=clearance, base=cleared[run])
+                             joints, poses[first], steps_per_frame=steps,
+                             first_frame_steps=max(steps, TURN_FIRST_FRAME_STEPS),
+                             weights=weights, clearance=clearance, base=poses[run])
+        turned[run] = solved
         last = first + int(np.flatnonzero(deep[run])[-1])  # the run's last deep frame
-        fade = np.ones(stop - first)
-        fade[last + 1 - first:] = np.linspace(1.0, 0.0, stop - last)[1:]
-        turned[run] = cleared[run] + fade[:, None] * (solved - cleared[run])
+        if stop > last + 1:
+            # The hand's turn fades out after it, and the fingers, solved again over those
+            # frames, follow the hand as it turns back.
+            tail = slice(last + 1, stop)
+            faded = poses[tail].copy()
+            fade = np.linspace(1.0, 0.0, stop - last)[1:, None]
+            faded[:, hand] += fade * (solved[last + 1 - first:, hand] - poses[tail][:, hand])
+            turned[tail] = track_sites(
+                model, {site: path[tail] for site, path in targets.items()},
+                FINGER_JOINTS + LEFT_THUMB_JOINTS, turned[last], steps_per_frame=steps,
+                first_frame_steps=steps, weights=weights, clearance=_digit_clearance(model),
+                base=faded)
+        if _depths(model, turned[run]).sum() >= depths[run].sum():
+            turned[run] = poses[run]  # no better: the run as it was
     return turned
 
 
