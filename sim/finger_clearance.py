@@ -67,11 +67,11 @@ def clear_left_fingers(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
                           weights=weights, clearance=_digit_clearance(model), base=qpos)
     # The hand turns too where the fingers alone could not clear, with more iterations for the
     # frames a pass leaves deep (a frame that comes suddenly near the neck needs them).
+    depths = _depths(model, cleared)
     for steps in TURN_STEPS_PER_FRAME:
-        depths = _depths(model, cleared)
         if not depths.any():
             break
-        cleared = _turned(model, targets, weights, cleared, depths, steps)
+        cleared, depths = _turned(model, targets, weights, cleared, depths, steps)
     return cleared
 
 
@@ -82,14 +82,16 @@ def _depths(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
 
 
 def _turned(model: mujoco.MjModel, targets: dict[str, np.ndarray], weights: dict[str, float],
-            poses: np.ndarray, depths: np.ndarray, steps: int) -> np.ndarray:
+            poses: np.ndarray, depths: np.ndarray, steps: int
+            ) -> tuple[np.ndarray, np.ndarray]:
     """``poses`` (T, nq) with the fingers, the thumb and the hand's turn solved again, at
     ``steps`` IK iterations a frame, over each run of deep frames (``depths`` (T,) > 0, from
     :func:`_depths`) widened by the ease on both sides, from the pose before it; the hand's
     turn fades out over the frames after the run's last deep one, the fingers solved again
-    over them. A run keeps its new poses only where they leave less depth in it in all."""
+    over them. A run keeps its new poses only where they leave less depth in it in all.
+    Returns the poses and their depths (as ``depths``; only the runs' frames measured again)."""
     deep = depths > 0
-    turned = poses.copy()
+    turned, depths = poses.copy(), depths.copy()
     joints = FINGER_JOINTS + LEFT_THUMB_JOINTS + HAND_TURN_JOINTS
     hand = Violinist(model).qpos_addresses(HAND_TURN_JOINTS)
     clearance = left_hand_clearance(model, LEFT_CLEARANCE_M)
@@ -116,9 +118,12 @@ def _turned(model: mujoco.MjModel, targets: dict[str, np.ndarray], weights: dict
                 FINGER_JOINTS + LEFT_THUMB_JOINTS, turned[last], steps_per_frame=steps,
                 first_frame_steps=steps, weights=weights, clearance=_digit_clearance(model),
                 base=faded)
-        if _depths(model, turned[run]).sum() >= depths[run].sum():
+        now = _depths(model, turned[run])
+        if now.sum() < depths[run].sum():
+            depths[run] = now
+        else:
             turned[run] = poses[run]  # no better: the run as it was
-    return turned
+    return turned, depths
 
 
 def _digit_clearance(model: mujoco.MjModel) -> Clearance:
