@@ -254,6 +254,7 @@ def _body(model: mujoco.MjModel, name: str) -> int:
 def _named(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return named_id(model, kind, name, BowError)
 
+
 def bow_holder(model: mujoco.MjModel) -> str:
     """The name of the body the bow hangs from (the bow hand's fingers)."""
     frog = named_id(model, mujoco.mjtObj.mjOBJ_SITE, STICK_FROG_SITE, BowError)

@@ -3,13 +3,14 @@ as the bow nears the frog and straighten toward the tip, and the thumb bends to 
 under the stick.
 
 - :func:`finger_flex_target`: the fingers' joint angle (rad) a hair contact point asks for.
-- :class:`BowGrip`: the two joints of a model's bow hand (``r_fingers_mcp``, ``r_thumb_mcp``)
-  and the thumb's angle for each finger angle (a table solved once per model on its own
-  geometry, so rescaled bodies get their own).
+- :class:`BowGrip`: the grip joints of a model's bow hand (the fingers' ``r_fingers_mcp``, the
+  thumb's :data:`THUMB_JOINTS`) and the thumb's angles for each finger angle (a table solved
+  once per model on its own geometry, so rescaled bodies get their own).
 
-The bow placement (:mod:`violinist.sim.bow_placement`) sets the fingers' angle with the hand's
-other joints, pulled toward :func:`finger_flex_target`, and the thumb from it. Models without
-these joints (the arm environment's, whose bow is fixed to the hand) have no grip.
+The bow placement (:mod:`violinist.sim.bow_placement`) sets the fingers' angle from
+:func:`finger_flex_target`, the thumb from it, and then places the bow with the hand's other
+joints. Models without these joints (the arm environment's, whose bow is fixed to the hand)
+have no grip.
 """
 
 from __future__ import annotations
@@ -38,12 +39,10 @@ at the tip, as violin pedagogy describes the fingers' part of the stroke (Galami
 "Principles of Violin Playing and Teaching", 1962). The amount is chosen, not measured: it
 stays 2 degrees inside the joint's range (which the thumb's reach bounds at 10 degrees of
 flexion)."""
-FLEX_WEIGHT_M = 0.01
-"""Metres of bow-contact error the placement trades for one radian of the fingers away from
-:func:`finger_flex_target`: the contact comes first, the finger stroke fills the freedom left."""
 TABLE_POINTS = 29
 """Finger angles over the joint's range at which the thumb's angles are solved."""
 THUMB_ITERATIONS = 50
+"""Damped least-squares iterations at most per table point (each from its neighbour's)."""
 THUMB_DAMPING = 1e-6
 THUMB_TOLERANCE_M = 2e-4
 """The thumb's tip stays this close (m) to its place in the bow's frame over the whole table."""
@@ -126,6 +125,17 @@ class BowGrip:
         f = np.asarray(fingers, dtype=np.float64)
         return np.stack([np.interp(f, self.table_fingers, self.table_thumb[:, k])
                          for k in range(len(self.thumb))], axis=-1)
+
+    def set_fingers(self, qpos: np.ndarray, fingers: float) -> None:
+        """Set the fingers' angle ``fingers`` (rad) and the thumb after it in one pose ``qpos``
+        (nq,), in place."""
+        f = min(max(float(fingers), self.lo), self.hi)
+        k = min(int(np.searchsorted(self.table_fingers, f)), len(self.table_fingers) - 1)
+        k = max(k, 1)
+        w = (f - self.table_fingers[k - 1]) / (self.table_fingers[k] - self.table_fingers[k - 1])
+        qpos[self.fingers] = f
+        qpos[self.thumb] = self.table_thumb[k - 1] + w * (self.table_thumb[k]
+                                                          - self.table_thumb[k - 1])
 
     def hold(self, qpos: np.ndarray) -> np.ndarray:
         """``qpos`` (nq,) or (T, nq) with the thumb set from the fingers, in place; returned."""

@@ -177,6 +177,8 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
             if mocap is not None:
                 data.mocap_pos[:] = mocap[t, :, :3]
                 data.mocap_quat[:] = mocap[t, :, 3:]
+            if grip is not None and t > 0:  # the fingers' stroke for where the hair last met it
+                grip.set_fingers(data.qpos, finger_flex_target(contact[t - 1]))
             mujoco.mj_kinematics(model, data)
             rot = data.xmat[violin].reshape(3, 3)
             points = data.xpos[violin] + points_local @ rot.T
@@ -192,11 +194,9 @@ def place_bow(model: mujoco.MjModel, qpos: np.ndarray, *,
                 pair_point, pair_along, pair_normal = pair_local[current]
                 point = data.xpos[violin] + rot @ pair_point
                 along, normal = rot @ pair_along, rot @ pair_normal
-            if grip is not None:  # the fingers' stroke for where the hair last met the string
-                fraction = (contact[t - 1] if t > 0 else
-                            _hair_fraction(data, frog, tip, point))
-                data.qpos[grip.fingers] = finger_flex_target(fraction)
-                grip.hold(data.qpos)
+            if grip is not None and t == 0:  # the first: where the given pose's hair meets it
+                grip.set_fingers(data.qpos, finger_flex_target(_hair_fraction(data, frog, tip,
+                                                                              point)))
                 mujoco.mj_kinematics(model, data)
             # The hair onto the string first; only where that leaves the bow or the hand nearer
             # than the margin to something, on from there with the clearance rows (near the

@@ -178,3 +178,16 @@ def test_every_phalanx_of_the_grip_is_checked_against_the_violin_and_the_body():
                           "violin_fingerboard_collision", "torso_chest_collision"):
                 assert frozenset((name, other)) in pairs, (name, other)
                 assert frozenset((name, other)) in clearance, (name, other)
+
+
+def test_setting_the_fingers_holds_the_thumb_as_the_table_does():
+    """``set_fingers`` (one pose, the placement's per-frame call) gives the pose ``hold``
+    gives for the same finger angle, clipped to the joint's range."""
+    body = Violinist()
+    grip = BowGrip(body.model)
+    for fingers in np.linspace(grip.lo - 0.1, grip.hi + 0.1, 37):
+        one, table = body.home_qpos(), body.home_qpos()
+        grip.set_fingers(one, fingers)
+        table[grip.fingers] = np.clip(fingers, grip.lo, grip.hi)
+        grip.hold(table)
+        np.testing.assert_allclose(one, table, atol=1e-12)
