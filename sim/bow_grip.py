@@ -121,21 +121,20 @@ class BowGrip:
         return cls(model)
 
     def thumb_for(self, fingers: float | np.ndarray) -> np.ndarray:
-        """The thumb's angles (..., 3) rad for the fingers' angle(s) ``fingers`` (rad)."""
-        f = np.asarray(fingers, dtype=np.float64)
-        return np.stack([np.interp(f, self.table_fingers, self.table_thumb[:, k])
-                         for k in range(len(self.thumb))], axis=-1)
+        """The thumb's angles (..., 3) rad for the fingers' angle(s) ``fingers`` (rad), linear
+        between the table's points (held at its ends)."""
+        table = self.table_fingers
+        f = np.clip(np.asarray(fingers, dtype=np.float64), table[0], table[-1])
+        k = np.clip(np.searchsorted(table, f), 1, len(table) - 1)
+        w = ((f - table[k - 1]) / (table[k] - table[k - 1]))[..., None]
+        return self.table_thumb[k - 1] + w * (self.table_thumb[k] - self.table_thumb[k - 1])
 
     def set_fingers(self, qpos: np.ndarray, fingers: float) -> None:
-        """Set the fingers' angle ``fingers`` (rad) and the thumb after it in one pose ``qpos``
-        (nq,), in place."""
+        """Set the fingers' angle ``fingers`` (rad, clipped to the joint's range) and the thumb
+        after it in one pose ``qpos`` (nq,), in place."""
         f = min(max(float(fingers), self.lo), self.hi)
-        k = min(int(np.searchsorted(self.table_fingers, f)), len(self.table_fingers) - 1)
-        k = max(k, 1)
-        w = (f - self.table_fingers[k - 1]) / (self.table_fingers[k] - self.table_fingers[k - 1])
         qpos[self.fingers] = f
-        qpos[self.thumb] = self.table_thumb[k - 1] + w * (self.table_thumb[k]
-                                                          - self.table_thumb[k - 1])
+        qpos[self.thumb] = self.thumb_for(f)
 
     def hold(self, qpos: np.ndarray) -> np.ndarray:
         """``qpos`` (nq,) or (T, nq) with the thumb set from the fingers, in place; returned."""

@@ -95,6 +95,7 @@ def _turned(model: mujoco.MjModel, targets: dict[str, np.ndarray], weights: dict
     joints = FINGER_JOINTS + LEFT_THUMB_JOINTS + HAND_TURN_JOINTS
     hand = Violinist(model).qpos_addresses(HAND_TURN_JOINTS)
     clearance = left_hand_clearance(model, LEFT_CLEARANCE_M)
+    fingers_clearance = _digit_clearance(model)
     widened = np.convolve(deep, np.ones(2 * TURN_EASE_FRAMES + 1))[
         TURN_EASE_FRAMES:TURN_EASE_FRAMES + len(deep)] > 0
     edges = np.flatnonzero(np.diff(np.concatenate([[0], widened.astype(np.int8), [0]])))
@@ -116,7 +117,7 @@ def _turned(model: mujoco.MjModel, targets: dict[str, np.ndarray], weights: dict
             turned[tail] = track_sites(
                 model, {site: path[tail] for site, path in targets.items()},
                 FINGER_JOINTS + LEFT_THUMB_JOINTS, turned[last], steps_per_frame=steps,
-                first_frame_steps=steps, weights=weights, clearance=_digit_clearance(model),
+                first_frame_steps=steps, weights=weights, clearance=fingers_clearance,
                 base=faded)
         now = _depths(model, turned[run])
         if now.sum() < depths[run].sum():
