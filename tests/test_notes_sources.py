@@ -79,3 +79,30 @@ def test_timing_sensitivity_is_perfect_without_jitter_and_lower_with_it():
     exact, noisy = rows["run: true notes, onsets +- 0 ms"], rows["run: true notes, onsets +- 20 ms"]
     assert exact == {"stroke_f1": 1.0, "string": 1.0, "pitch": 1.0}
     assert noisy["stroke_f1"] < 1.0
+
+
+def test_held_out_plan_tuning_matches_each_tuning_alone_with_one_table_a_config(monkeypatch):
+    import violinist.notes_sources as sources
+    from violinist.notes_sources import tune_plan_rules_held_out
+
+    pairs = [late_double_stops(k) for k in range(4)]
+    recordings, posts = [p[0] for p in pairs], [p[1] for p in pairs]
+    # The second recording's truth plays only the double stops' upper notes: the other
+    # recordings' means differ by whether it is among them.
+    solo = [n for n in recordings[1].notes if n.pitch == 69]
+    recordings[1] = BachRecording(**{**vars(recordings[1]), "notes": solo})
+    grid = {"chord_snap_s": (0.0, 0.03, 0.06), "legato_gap_s": (0.0, 0.2)}
+    configs = [TranscriptionConfig(), TranscriptionConfig(),
+               TranscriptionConfig(onset_threshold=0.4), TranscriptionConfig()]
+    alone = [tune_plan_rules(config, [r for j, r in enumerate(recordings) if j != i],
+                             [p for j, p in enumerate(posts) if j != i], grid)
+             for i, config in enumerate(configs)]
+    planned = []
+    real_plan = sources.scored_plan
+    monkeypatch.setattr(sources, "scored_plan",
+                        lambda notes, frames: planned.append(frames) or real_plan(notes, frames))
+    shared = tune_plan_rules_held_out(configs, recordings, posts, grid)
+    assert shared == alone
+    assert len({score for _, score in shared}) > 1
+    # Two distinct configs, each one table: (6 candidates + 1 truth) x 4 recordings.
+    assert len(planned) == 2 * (6 + 1) * 4

@@ -107,11 +107,14 @@ def plan_criterion(scores: Sequence[dict[str, float]]) -> float:
     return float(np.mean([(s["stroke_f1"] + s["string"] + s["pitch"]) / 3 for s in scores]))
 
 
-def tune_plan_rules(config: Any, recordings: Sequence[Any], posts: Sequence[Any],
-                    grid: dict[str, tuple[float, ...]] = PLAN_GRID) -> tuple[Any, float]:
-    """The combination of ``grid`` on top of ``config`` (a TranscriptionConfig) whose notes score
-    best by :func:`plan_criterion` on ``recordings`` (their posteriors ``posts``) -> (config,
-    criterion). Ties keep the earlier combination (the rules off come first)."""
+def plan_rule_table(config: Any, recordings: Sequence[Any], posts: Sequence[Any],
+                    grid: dict[str, tuple[float, ...]] = PLAN_GRID
+                    ) -> tuple[list[Any], np.ndarray]:
+    """Every combination of ``grid`` on top of ``config`` (a TranscriptionConfig), in
+    ``itertools.product`` order (the rules off first), and its score on each of ``recordings``
+    (their posteriors ``posts``): (candidates, (C, N) table of (stroke F1 + string + pitch) / 3,
+    :func:`plan_scores`). Each recording is decoded and planned once a candidate, so a
+    leave-one-out over N recordings that reads one table costs C x N plans, not C x N x (N-1)."""
     import itertools
     from dataclasses import replace
 
@@ -121,16 +124,52 @@ def tune_plan_rules(config: Any, recordings: Sequence[Any], posts: Sequence[Any]
     decoded = [decode_notes(post, config) for post in posts]
     frames = [int(round(r.end * FPS)) + 1 for r in recordings]
     truths = [scored_plan(r.notes, T) for r, T in zip(recordings, frames)]
-    best, best_score = config, -np.inf
     names = list(grid)
-    for values in itertools.product(*(grid[name] for name in names)):
-        candidate = replace(config, **dict(zip(names, values)))
-        scores = [plan_agreement(scored_plan(to_notes(postprocess(d, candidate)[0]), T), truth)
-                  for d, truth, T in zip(decoded, truths, frames)]
-        score = plan_criterion(scores)
-        if score > best_score:
-            best, best_score = candidate, score
-    return best, float(best_score)
+    candidates = [replace(config, **dict(zip(names, values)))
+                  for values in itertools.product(*(grid[name] for name in names))]
+    table = np.array([[plan_criterion([plan_agreement(
+                           scored_plan(to_notes(postprocess(d, candidate)[0]), T), truth)])
+                       for d, truth, T in zip(decoded, truths, frames)]
+                      for candidate in candidates]).reshape(len(candidates), len(recordings))
+    return candidates, table
+
+
+def best_plan_rules(candidates: Sequence[Any], table: np.ndarray,
+                    columns: Sequence[int]) -> tuple[Any, float]:
+    """The candidate of :func:`plan_rule_table` whose mean score over the recordings
+    ``columns`` is highest -> (config, that mean); ties keep the earlier candidate."""
+    means = [float(np.mean(row[list(columns)])) for row in np.asarray(table)]
+    best = int(np.argmax(means))
+    return candidates[best], means[best]
+
+
+def tune_plan_rules(config: Any, recordings: Sequence[Any], posts: Sequence[Any],
+                    grid: dict[str, tuple[float, ...]] = PLAN_GRID) -> tuple[Any, float]:
+    """The combination of ``grid`` on top of ``config`` (a TranscriptionConfig) whose notes score
+    best by :func:`plan_criterion` on ``recordings`` (their posteriors ``posts``) -> (config,
+    criterion). Ties keep the earlier combination (the rules off come first)."""
+    candidates, table = plan_rule_table(config, recordings, posts, grid)
+    return best_plan_rules(candidates, table, range(len(recordings)))
+
+
+def tune_plan_rules_held_out(configs: Sequence[Any], recordings: Sequence[Any],
+                             posts: Sequence[Any],
+                             grid: dict[str, tuple[float, ...]] = PLAN_GRID
+                             ) -> list[tuple[Any, float]]:
+    """For each recording ``i`` in turn held out, :func:`tune_plan_rules` on top of
+    ``configs[i]`` (the decoding chosen without it) on the other recordings: the same choices,
+    with one :func:`plan_rule_table` over all recordings for each distinct config (the held-out
+    recordings' decodings are mostly the same config), so the cost grows as N, not N^2."""
+    if not len(configs) == len(recordings) == len(posts):
+        raise ValueError("one config and one posteriors per recording")
+    tables: dict[Any, tuple[list[Any], np.ndarray]] = {}
+    chosen = []
+    for i, config in enumerate(configs):
+        if config not in tables:
+            tables[config] = plan_rule_table(config, recordings, posts, grid)
+        others = [j for j in range(len(recordings)) if j != i]
+        chosen.append(best_plan_rules(*tables[config], others))
+    return chosen
 
 
 def transcriber(cache_dir: Path | None):
@@ -161,12 +200,10 @@ def transcriber(cache_dir: Path | None):
         else:
             posts = [tuning.cached_posteriors(r, posterior_dir, threads=1) for r in ordered]
             result = tuning.leave_one_out(ordered, posts, grid=tuning.GRID)
-            for i, recording in enumerate(ordered):
-                entry = result["held_out"][recording.name]
-                others = [j for j in range(len(ordered)) if j != i]
-                config, score = tune_plan_rules(TranscriptionConfig(**entry["config"]),
-                                                [ordered[j] for j in others],
-                                                [posts[j] for j in others])
+            entries = [result["held_out"][r.name] for r in ordered]
+            chosen = tune_plan_rules_held_out(
+                [TranscriptionConfig(**entry["config"]) for entry in entries], ordered, posts)
+            for entry, (config, score) in zip(entries, chosen):
                 entry["config"] = config.to_dict()
                 entry["plan_criterion"] = score
             if path is not None:
