@@ -208,7 +208,7 @@ def run_sources(args: argparse.Namespace) -> int:
     import torch
 
     from violinist import assets
-    from violinist.models.datasets import load_bach_violin
+    from violinist.models.datasets import bach_clean_summary, load_bach_violin
     from violinist.models.errors import DatasetError, ViolinistError
     from violinist.models.tables import format_table, write_table
     from violinist import evaluation as ev
@@ -221,6 +221,7 @@ def run_sources(args: argparse.Namespace) -> int:
         raise ViolinistError(f"--max-seconds must be positive, got {args.max_seconds}")
     checkpoints = _checkpoint_options(args.a2b_checkpoint)
     recordings = load_bach_violin(args.bach_violin)
+    print(f"{args.bach_violin}, {bach_clean_summary(recordings)}")
     names = [r.name for r in recordings]
     unknown = sorted(set(args.recording) - set(names))
     if unknown:
@@ -259,6 +260,9 @@ def run_sources(args: argparse.Namespace) -> int:
         written += write_table(table, out, name, {**meta, "recording": name, **info,
                                                      "recordings": None}, me.COLUMNS)
         print(f"\n{name} held out ({info['frames']} frames)")
+        for source, row in (("transcription", "notes"), ("alignment", "score")):
+            if isinstance(info.get(source), dict) and "left_out" in info[source]:
+                print(f"no {row} row: {info[source]['left_out']}")
         print(format_table(table, me.COLUMNS))
     if len(stats) > 1:
         summary = me.summary_rows(stats)
