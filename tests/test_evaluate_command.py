@@ -173,7 +173,8 @@ def test_evaluate_bach_violin_writes_a_table_per_recording_and_a_summary(tiny_ba
     printed = capsys.readouterr().out
     assert "ann_bwv9001_mov1 held out" in printed and "Summary over 2" in printed
     assert f"{tiny_bach}, 2 recordings: notes: 8 kept" in printed  # the cleaner's line
-    assert "no score row: " in printed and "'ann_bwv9001_mov1' has no usable score_filename" in printed
+    assert "no score row: " in printed  # the tiny layout's score_filename is 'x'
+    assert "'ann_bwv9001_mov1' has no usable score_filename" in printed
     for name in ("ann_bwv9001_mov1", "bob_bwv9001_mov2", "summary"):
         document = json.loads((out / "notes" / f"{name}.json").read_text())
         rows = document["rows"]
