@@ -33,9 +33,16 @@ the violin stops at once, as its fingertips are already where they should be). O
 source's three shared recordings 4, or up to 16 more where a phalanx stays 3 mm past its
 clearance, leave about as many frames inside as 2 (those where the fitted wrist puts the knuckles
 themselves against the neck), in up to twice the time."""
-TIP_WEIGHT = 0.05
+TIP_WEIGHT = 0.02
 """IK weight of each fingertip's own position against the clearance's
-(:data:`violinist.sim.performer_setup.LEFT_CLEARANCE_WEIGHT`): the fingers give way."""
+(:data:`violinist.sim.performer_setup.LEFT_CLEARANCE_WEIGHT`): the fingers give way. On the
+five A2B motions of the shared recordings (the shipped checkpoint on all three, the held-out
+ones of ``make a2b-study`` on the Double and the Andante, the IK's right arm), 0.05 left a
+phalanx more than 3 mm inside in 7 frames each of the shipped checkpoint's Double and Borea
+(one of them, after the hand's turn, more than 5 mm); 0.02 leaves none in any, so the hand
+turns nowhere there, with the fingertips a mean 14.5-16.5 mm from where the fitted pose put them
+(0.05: 13.7-14.9 mm) and the largest step of a finger joint between frames 19-42 deg (0.05:
+26-100 deg)."""
 HAND_TURN_JOINTS: tuple[str, ...] = ("l_forearm_pro", "l_wrist_flex", "l_wrist_dev")
 """The left arm's joints that turn the hand about the wrist point."""
 TURN_DEPTH_M = 0.003
