@@ -91,7 +91,7 @@ from violinist.sim.ik import Clearance, Reach, track_sites
 from violinist.sim.performer_setup import (FINGER_JOINTS, LEFT_HAND_JOINTS, POSTURE_WEIGHT,
                                           PerformerSetup, performer_setup)
 from violinist.sim.playing_paths import (bow_lift_profile, bow_positions, bow_string_coordinate,
-                                         finger_lane, finger_paths, hand_places,
+                                         finger_paths, hand_lane, hand_places,
                                          within_frog_reach)
 from violinist.sim.posture_table import FIRST_FRAME_STEPS, IK_TOLERANCE
 from violinist.sim.side_process import Beside, can_fork, worth_forking
@@ -422,14 +422,15 @@ def _right_arm_targets(setup: PerformerSetup, plan: BowingPlan, style: Performer
 def _left_hand_poses(setup: PerformerSetup, plan: BowingPlan
                      ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The left posture table read at the plan's hand place
-    (:func:`violinist.sim.playing_paths.hand_places`) over the stopping finger's string
-    (:func:`violinist.sim.playing_paths.finger_lane`): (LEAD_IN_FRAMES + T, nq) the home pose
+    (:func:`violinist.sim.playing_paths.hand_places`) over the stopping finger's string, or the
+    middle of a double stop's or a chord's stopped strings
+    (:func:`violinist.sim.playing_paths.hand_lane`): (LEAD_IN_FRAMES + T, nq) the home pose
     with the left arm's, fingers' and thumb's joints from the table (the thumb's kept, the
     others the IK's start), and the positions (LEAD_IN_FRAMES + T, 3) there of the table's
     posture sites (elbow, wrist, two knuckles: the IK's posture targets). The lead-in moves
     the joints linearly from the home pose to the first frame's and holds the first frame's
     postures."""
-    lane, place = finger_lane(plan), hand_places(plan)
+    lane, place = hand_lane(plan), hand_places(plan)
     poses = setup.left_table.pose_values(lane, place)
     out = np.tile(setup.home, (LEAD_IN_FRAMES + plan.num_frames, 1))
     adr = Violinist(setup.model).qpos_addresses(LEFT_HAND_JOINTS)

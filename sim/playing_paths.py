@@ -151,6 +151,22 @@ def finger_lane(plan: BowingPlan) -> np.ndarray:
     return _glided(plan.left_string_index.astype(np.float64), plan.fps)
 
 
+def hand_lane(plan: BowingPlan) -> np.ndarray:
+    """(T,) string coordinate the hand is placed over (0 G .. 3 E): the stopping finger's
+    (:func:`finger_lane`), or where a double stop or a chord stops notes on several strings,
+    the mean of their strings, moving over the finger glide as it does."""
+    lane = plan.left_string_index.astype(np.float64)
+    total = np.where(plan.finger > 0, lane, 0.0)
+    count = (plan.finger > 0).astype(np.float64)
+    for _, string, finger, _ in plan.other_stops():
+        stopped = (finger > 0) & (string >= 0)
+        total += np.where(stopped, string, 0.0)
+        count += stopped
+    several = count > 1
+    lane[several] = total[several] / count[several]
+    return _glided(lane, plan.fps)
+
+
 def hand_places(plan: BowingPlan) -> np.ndarray:
     """(T,) where the hand lies along the string (fraction from the nut): the first finger's
     place in the plan's position (:data:`violinist.models.music.POSITION_FIRST_FINGER_SEMITONES`),

@@ -11,7 +11,7 @@ from violinist.models.notes import Note
 from violinist.sim.bowing_plan import plan_bowing
 from violinist.sim.playing_paths import (MAX_STRING_STEP, REST_POSITION, bow_lift_profile,
                                          bow_positions, bow_string_coordinate, finger_lane,
-                                         finger_paths, hand_places)
+                                         finger_paths, hand_lane, hand_places)
 from test_playing_geometry import geometry, violinist  # noqa: F401  (fixtures)
 
 
@@ -60,6 +60,22 @@ def test_lift_and_hover_profiles_on_a_hand_made_plan() -> None:
     np.testing.assert_allclose(hand_places(plan), 1 - 2 ** (-2 / 12))  # first position
     lane = finger_lane(plan)
     assert lane[0] == 0.0 and lane[30] == 2.0 and 0.0 < lane[29] < 2.0
+    np.testing.assert_array_equal(hand_lane(plan), lane)  # single notes: the finger's string
+
+
+def test_the_hand_lies_over_the_middle_of_a_chords_stopped_strings() -> None:
+    # B3 alone (G string, finger 2), then B3-F#4-D5-B5 (every string stopped), then D4-B4
+    # (the D open: one stopped string), then B3-F#4 (G and D stopped).
+    notes = [Note(0.0, 1.0, 59), Note(1.0, 2.0, 59), Note(1.0, 2.0, 66), Note(1.0, 2.0, 74),
+             Note(1.0, 2.0, 83), Note(2.0, 3.0, 62), Note(2.0, 3.0, 71), Note(3.0, 4.0, 59),
+             Note(3.0, 4.0, 66)]
+    plan = plan_bowing(notes, num_frames=120)
+    lane, fingers = hand_lane(plan), finger_lane(plan)
+    assert lane[15] == fingers[15] == 0.0
+    assert fingers[45] == 3.0 and lane[45] == pytest.approx(1.5)   # the chord: G to E
+    assert lane[75] == fingers[75] == 2.0                          # one stopped note
+    assert lane[105] == pytest.approx(0.5) and fingers[105] == 1.0  # G and D
+    assert np.all(np.abs(np.diff(lane)) <= 1.5)                    # glided, no jump of 3
 
 
 def test_within_frog_reach_takes_up_the_frog_end_above_the_limit() -> None:
