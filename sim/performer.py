@@ -32,14 +32,17 @@ this module holds the performer's style and the performing.
    (:data:`violinist.sim.performer_setup.LEFT_ELBOW_AIM_M`) and the arm, the hand and its
    phalanges kept clear of the violin (:func:`violinist.sim.performer_setup.left_hand_clearance`:
    a pad may press its flesh on the fingerboard), so the knuckles stand beside the
-   fingerboard and the fingers arch over it. Each frame takes the thumb's joints from the
-   table (bilinear) and starts the arm's and fingers' IK from the table's pose: the plan's
+   fingerboard and the fingers arch over it. Each frame starts the IK of the arm, the fingers
+   and the thumb from the table's pose (bilinear) over the hand's string
+   (:func:`violinist.sim.playing_paths.hand_lane`: a double stop's or a chord's the middle of
+   its stopped strings): the plan's
    finger (and a double stop's second finger) lies with its tip (site ``left_<finger>_tip``)
    on the string's surface at the plan's ``finger_position`` (with its glides and vibrato);
    the other fingers rest :attr:`PerformerStyle.finger_lift_m` above the hand's string over
    their own notes in the position, as all four do while an open string sounds, with a
    small weight (:data:`RESTING_TIP_WEIGHT`), so the arm turns the hand for the stopping
-   fingers; the table's elbow and wrist are weak posture targets; the clearance holds. A
+   fingers; the table's elbow, wrist, two knuckles and thumb tip are weak posture targets
+   (the thumb moves where the clearance pushes it and comes back); the clearance holds. A
    frame whose stopping fingertip is still more than 2 mm off its note gets more iterations
    with that fingertip weighted higher (:data:`STOP_REACH`).
 4. **Right arm by IK.** :func:`violinist.sim.ik.track_sites` solves the right arm for the three
@@ -82,14 +85,14 @@ from violinist.models.errors import PerformerError
 from violinist.models.music import FPS, STRINGS
 from violinist.models.notes import Note
 from violinist.models.skeleton import SkeletonSequence
-from violinist.sim.body import (LEFT_ARM_JOINTS, LEFT_FINGER_TIPS, RIGHT_ARM_JOINTS,
-                                BodyScale, Violinist, load_model)
+from violinist.sim.body import (LEFT_FINGER_TIPS, RIGHT_ARM_JOINTS, BodyScale, Violinist,
+                                load_model)
 from violinist.sim.bow import DEFAULT_BRIDGE_DISTANCE
 from violinist.sim.bowing_plan import BowingPlan, PlayingStyle, plan_bowing
 from violinist.sim.checks import kinematic_report
 from violinist.sim.ik import Clearance, Reach, track_sites
-from violinist.sim.performer_setup import (FINGER_JOINTS, LEFT_HAND_JOINTS, POSTURE_WEIGHT,
-                                          PerformerSetup, performer_setup)
+from violinist.sim.performer_setup import (LEFT_HAND_JOINTS, POSTURE_WEIGHT, PerformerSetup,
+                                          performer_setup)
 from violinist.sim.playing_paths import (bow_lift_profile, bow_positions, bow_string_coordinate,
                                          finger_paths, hand_lane, hand_places,
                                          within_frog_reach)
@@ -350,7 +353,7 @@ def perform(notes: Sequence[Note], style: PerformerStyle = PerformerStyle(), *, 
             right, refined, seconds = right_arm(bar)
             timings.update(seconds)
             clock = time.perf_counter()
-        left = _track(setup.model, left_targets, LEFT_ARM_JOINTS + FINGER_JOINTS, arm[0],
+        left = _track(setup.model, left_targets, LEFT_HAND_JOINTS, arm[0],
                       {site: POSTURE_WEIGHT for site in left_postures}, LEFT_STEPS_PER_FRAME,
                       bar, setup.left_clearance, base=arm, frame_weights=left_weights,
                       reach=replace(STOP_REACH, sites=stopping))[LEAD_IN_FRAMES:]
@@ -425,9 +428,9 @@ def _left_hand_poses(setup: PerformerSetup, plan: BowingPlan
     (:func:`violinist.sim.playing_paths.hand_places`) over the stopping finger's string, or the
     middle of a double stop's or a chord's stopped strings
     (:func:`violinist.sim.playing_paths.hand_lane`): (LEAD_IN_FRAMES + T, nq) the home pose
-    with the left arm's, fingers' and thumb's joints from the table (the thumb's kept, the
-    others the IK's start), and the positions (LEAD_IN_FRAMES + T, 3) there of the table's
-    posture sites (elbow, wrist, two knuckles: the IK's posture targets). The lead-in moves
+    with the left arm's, fingers' and thumb's joints from the table (the IK's start), and
+    the positions (LEAD_IN_FRAMES + T, 3) there of the table's posture sites (elbow, wrist,
+    two knuckles, thumb tip: the IK's posture targets). The lead-in moves
     the joints linearly from the home pose to the first frame's and holds the first frame's
     postures."""
     lane, place = hand_lane(plan), hand_places(plan)

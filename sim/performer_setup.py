@@ -31,8 +31,12 @@ against 1 for the bow's hair ends and 0.2-3 for the fingertips: they steer only 
 directions the task leaves free."""
 RIGHT_POSTURE_SITES: tuple[str, ...] = ("right_elbow",)
 LEFT_POSTURE_SITES: tuple[str, ...] = ("left_elbow", "left_wrist", "left_index_knuckle",
-                                       "left_little_knuckle")
-"""The left arm's posture sites: elbow, wrist and the hand's turn (two base knuckles)."""
+                                       "left_little_knuckle", "left_thumb_tip")
+"""The left arm's posture sites: elbow, wrist, the hand's turn (two base knuckles) and the
+thumb's tip (the frame's IK moves the thumb too, held weakly where the table put it: a
+chord's hand, turned for its lower strings, no longer carries a fixed thumb into the violin;
+on the Borea's truth pads more than 1 mm past their allowance in 25 frames, against 197 with
+the thumb's joints taken from the table)."""
 FINGER_JOINTS: tuple[str, ...] = tuple(j for joints in LEFT_FINGER_JOINTS for j in joints)
 """The left fingers' joints, finger 1 to 4."""
 LEFT_HAND_JOINTS: tuple[str, ...] = LEFT_ARM_JOINTS + FINGER_JOINTS + LEFT_THUMB_JOINTS
