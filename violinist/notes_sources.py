@@ -160,8 +160,12 @@ def tune_plan_rules_held_out(configs: Sequence[Any], recordings: Sequence[Any],
     ``configs[i]`` (the decoding chosen without it) on the other recordings: the same choices,
     with one :func:`plan_rule_table` over all recordings for each distinct config (the held-out
     recordings' decodings are mostly the same config), so the cost grows as N, not N^2."""
+    from violinist.models.errors import ViolinistError
+
     if not len(configs) == len(recordings) == len(posts):
-        raise ValueError("one config and one posteriors per recording")
+        raise ViolinistError(f"the plan rules' leave-one-out needs one config and one "
+                             f"posteriors per recording, got {len(configs)}, {len(posts)} for "
+                             f"{len(recordings)}")
     tables: dict[Any, tuple[list[Any], np.ndarray]] = {}
     chosen = []
     for i, config in enumerate(configs):
