@@ -5,9 +5,10 @@
   kept where the hair touches the annotated string(s).
 - :func:`bow_lift_profile`, :func:`bow_positions`: how far the bow is lifted, where along the
   hair it meets the strings (carried to mid-bow after the last stroke).
-- :func:`finger_lane`: the stopping finger's string coordinate; :func:`hand_places`: where the
-  hand lies along the string (its position); :func:`finger_paths`: each of the four fingers'
-  string, place and lift.
+- :func:`finger_lane`: the stopping finger's string coordinate; :func:`hand_lane`: the string
+  coordinate the hand lies over (a chord's middle); :func:`hand_places`: where the hand lies
+  along the string (its position); :func:`finger_paths`: each of the four fingers' string,
+  place and lift.
 """
 
 from __future__ import annotations
