@@ -65,13 +65,7 @@ def load_audio(path: str | os.PathLike, *, sample_rate: int = SAMPLE_RATE) -> np
     """
     from violinist.models.quiet import quiet_stderr
 
-    path = Path(path)
-    if not path.exists():
-        raise AudioError(f"no such audio file: {path}")
-    if path.is_dir():
-        raise AudioError(f"{path} is a folder, not an audio file")
-    if path.stat().st_size == 0:
-        raise AudioError(f"{path} is empty")
+    path = _existing_file(path)
     with quiet_stderr():
         try:
             audio = _decode_soundfile(path, sample_rate)
@@ -88,6 +82,55 @@ def load_audio(path: str | os.PathLike, *, sample_rate: int = SAMPLE_RATE) -> np
     if not np.all(np.isfinite(audio)):
         raise AudioError(f"{path} holds NaN or inf samples: not a playable recording")
     return audio
+
+
+PROBE_SECONDS = 0.5
+"""Seconds :func:`probe_audio` decodes of a file whose header soundfile cannot read."""
+
+
+def probe_audio(path: str | os.PathLike) -> None:
+    """Raise AudioError (one line, as :func:`load_audio` words it) unless ``path`` opens as
+    audio holding samples: soundfile reads its header, or the first :data:`PROBE_SECONDS` decode.
+    Cheap beside decoding the whole file (a folder of recordings is checked before any is
+    decoded); a file that opens but is damaged further on still fails in :func:`load_audio`."""
+    import warnings
+
+    from violinist.models.quiet import quiet_stderr
+
+    path = _existing_file(path)
+    with quiet_stderr():
+        try:
+            import soundfile as sf
+
+            if sf.info(str(path)).frames > 0:
+                return
+        except Exception:  # noqa: BLE001  (not soundfile's: the decoder below says)
+            pass
+        description, may_be_audio = _identify(path)
+        if may_be_audio:
+            try:
+                import librosa
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    head, _ = librosa.load(path, sr=None, mono=True, duration=PROBE_SECONDS)
+                if head.size:
+                    return
+            except Exception:  # noqa: BLE001  (every decoder's failure is the same answer)
+                pass
+    raise AudioError(f"{path} is not a readable audio file: it is {description}")
+
+
+def _existing_file(path: str | os.PathLike) -> Path:
+    """``path`` as a Path; AudioError when it is missing, a folder or empty."""
+    path = Path(path)
+    if not path.exists():
+        raise AudioError(f"no such audio file: {path}")
+    if path.is_dir():
+        raise AudioError(f"{path} is a folder, not an audio file")
+    if path.stat().st_size == 0:
+        raise AudioError(f"{path} is empty")
+    return path
 
 
 _MAGIC: tuple[tuple[int, bytes, str, bool], ...] = (

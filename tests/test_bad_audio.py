@@ -144,3 +144,23 @@ def test_verbose_is_accepted_before_and_after_the_subcommand():
     assert parser.parse_args(["--verbose", "animate", "x.wav"]).verbose is True
     assert parser.parse_args(["animate", "x.wav", "--verbose"]).verbose is True
     assert parser.parse_args(["train", "a2b", "-v"]).verbose is True
+
+
+def test_probe_opens_audio_cheaply_and_refuses_what_load_audio_refuses(tmp_path):
+    from violinist.models.features import probe_audio
+
+    good = tmp_path / "tone.wav"
+    sf.write(good, 0.1 * np.sin(np.linspace(0, 2000, SAMPLE_RATE)), SAMPLE_RATE)
+    probe_audio(good)  # opens: no error
+    noise = tmp_path / "noise.mp3"
+    noise.write_bytes(np.random.default_rng(0).integers(0, 256, 5000, np.uint8).tobytes())
+    text = tmp_path / "notes.wav"
+    text.write_text("onset,offset,pitch\n")
+    empty = tmp_path / "empty.wav"
+    empty.write_bytes(b"")
+    for path in (noise, text, empty, tmp_path / "absent.wav", tmp_path):
+        with pytest.raises(AudioError) as probed:
+            probe_audio(path)
+        with pytest.raises(AudioError) as loaded:
+            load_audio(path)
+        assert str(probed.value) == str(loaded.value)  # the same one line

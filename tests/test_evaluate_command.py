@@ -202,6 +202,45 @@ def test_evaluate_bach_violin_writes_a_table_per_recording_and_a_summary(tiny_ba
     assert (out / "notes" / "summary.md").read_text() == first
 
 
+def test_a_recording_whose_audio_does_not_open_is_left_out_and_said(tiny_bach, tmp_path,
+                                                                     capsys, monkeypatch):
+    """A third recording in the folder whose audio is 5000 bytes of noise: the other two are
+    evaluated, the line says which was left out and why, the JSON keeps it; naming it with
+    ``--recording`` refuses in one line."""
+    import json
+    import shutil
+
+    from violinist.models import transcription_tuning
+    from violinist.cli import main
+
+    monkeypatch.setattr(transcription_tuning, "GRID", {"onset_threshold": (0.5,)})
+    folder = tmp_path / "bach"
+    shutil.copytree(tiny_bach, folder)
+    name = "cat_bwv9001_mov3"
+    for sub in ("audio", "notes", "alignments"):
+        (folder / sub / "cat").mkdir()
+    (folder / "audio" / "cat" / "cat.mp3").write_bytes(
+        np.random.default_rng(0).integers(0, 256, 5000, np.uint8).tobytes())
+    for sub in ("notes", "alignments"):
+        shutil.copy(folder / sub / "ann" / "ann_bwv9001_mov1.csv",
+                    folder / sub / "cat" / f"{name}.csv")
+    with (folder / "info.csv").open("a") as fh:
+        fh.write(f"{name},cat,cat,Cat,BWV9001,Sonata,3,Movement,cat.mp3,0:00:00,0:00:03,"
+                 "0:00:03,0,0,x,0\n")
+    out = tmp_path / "out"
+    common = ["evaluate", "--bach-violin", str(folder), "--no-figure", "--no-progress",
+              "--no-unseen-scores", "--cache", str(tmp_path / "cache"), "-o", str(out)]
+    assert main(common) == 0
+    printed = capsys.readouterr().out
+    assert f"left out: {name}: " in printed and "is not a readable audio file" in printed
+    assert "Summary over 2" in printed and f"{name} held out" not in printed
+    meta = json.loads((out / "notes" / "summary.json").read_text())["meta"]
+    assert list(meta["left_out_recordings"]) == [name]
+    assert main([*common, "--recording", name]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a readable audio file" in err[0]
+
+
 def test_a2b_that_saw_the_piece_is_marked_and_refused_when_given_for_it(tiny_bach, tmp_path,
                                                                        capsys, monkeypatch):
     import json

@@ -232,8 +232,15 @@ def run_sources(args: argparse.Namespace) -> int:
     if stray:
         raise DatasetError(f"--a2b-checkpoint names pieces that are not in {args.bach_violin}: "
                            f"{', '.join(stray)}")
+    aligned = recordings  # with the unreadable ones: their pieces are not unseen music
+    recordings, unreadable = _readable(recordings)
+    for name, reason in unreadable.items():
+        if name in args.recording:
+            raise DatasetError(reason)
+        print(f"left out: {reason}")
     if len(recordings) < 2:
-        raise DatasetError(f"{args.bach_violin} holds {len(recordings)} aligned recording: "
+        kind = "aligned recording whose audio opens" if unreadable else "aligned recording"
+        raise DatasetError(f"{args.bach_violin} holds {len(recordings)} {kind}: "
                            "holding one out needs another to tune on")
     cache = args.cache if args.cache is not None else NOTES_CACHE
     out = args.out / NOTES_SUBDIR
@@ -252,7 +259,8 @@ def run_sources(args: argparse.Namespace) -> int:
     stats, meta, motions = me.evaluate_recordings(recordings, config,
                                                   held_out=args.recording or None)
     meta.update({"bach_violin": str(args.bach_violin), "truth_style": args.truth_style,
-                 "max_seconds": args.max_seconds, "columns": list(me.COLUMNS)})
+                 "max_seconds": args.max_seconds, "columns": list(me.COLUMNS),
+                 "left_out_recordings": unreadable})
     written = []
     for name, rows in stats.items():
         table = {row: me.table_row(s) for row, s in rows.items()}
@@ -283,7 +291,7 @@ def run_sources(args: argparse.Namespace) -> int:
           "(what timing alone costs the notes rows)")
     print(format_table(timing, TIMING_COLUMNS))
     scores = ([] if args.no_unseen_scores
-              else unseen_scores.unseen_scores(args.bach_violin, recordings))
+              else unseen_scores.unseen_scores(args.bach_violin, aligned))
     if scores:
         skipped: list[str] = []
         unseen = unseen_scores.unseen_rows(scores, max_seconds=args.max_seconds, policy=policy,
@@ -302,6 +310,24 @@ def run_sources(args: argparse.Namespace) -> int:
             written.append(ev.figure_one(shown, out / f"figure1_{name}.png"))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def _readable(recordings: list) -> tuple[list, dict[str, str]]:
+    """The recordings whose audio opens (:func:`violinist.models.features.probe_audio`), and for
+    each of the others its one-line reason: a folder's unreadable recording is left out, not
+    fatal."""
+    from violinist.models.errors import AudioError
+    from violinist.models.features import probe_audio
+
+    kept, unreadable = [], {}
+    for recording in recordings:
+        try:
+            probe_audio(recording.audio_path)
+        except AudioError as error:
+            unreadable[recording.name] = f"{recording.name}: {error}"
+            continue
+        kept.append(recording)
+    return kept, unreadable
 
 
 def run_a2b(args: argparse.Namespace) -> int:
