@@ -71,12 +71,10 @@ def load_audio(path: str | os.PathLike, *, sample_rate: int = SAMPLE_RATE) -> np
             audio = _decode_soundfile(path, sample_rate)
         except AudioError:
             raise
-        except Exception:
-            description, may_be_audio = _identify(path)
-            if not may_be_audio:  # text, an image, an archive: no decoder will read it
-                raise AudioError(f"{path} is not a readable audio file: it is "
-                                 f"{description}") from None
-            audio = _decode_librosa(path, sample_rate)
+        except Exception:  # noqa: BLE001  (not soundfile's: the other decoder says)
+            audio = None
+        if audio is None:
+            audio = _decode_other(path, sample_rate)
     if audio.size == 0:
         raise AudioError(f"{path} holds no audio samples ({describe_file(path)})")
     if not np.all(np.isfinite(audio)):
@@ -93,32 +91,20 @@ def probe_audio(path: str | os.PathLike) -> None:
     audio holding samples: soundfile reads its header, or the first :data:`PROBE_SECONDS` decode.
     Cheap beside decoding the whole file (a folder of recordings is checked before any is
     decoded); a file that opens but is damaged further on still fails in :func:`load_audio`."""
-    import warnings
+    import soundfile as sf
 
     from violinist.models.quiet import quiet_stderr
 
     path = _existing_file(path)
     with quiet_stderr():
         try:
-            import soundfile as sf
-
             if sf.info(str(path)).frames > 0:
                 return
-        except Exception:  # noqa: BLE001  (not soundfile's: the decoder below says)
+        except Exception:  # noqa: BLE001  (not soundfile's: the other decoder says)
             pass
-        description, may_be_audio = _identify(path)
-        if may_be_audio:
-            try:
-                import librosa
-
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    head, _ = librosa.load(path, sr=None, mono=True, duration=PROBE_SECONDS)
-                if head.size:
-                    return
-            except Exception:  # noqa: BLE001  (every decoder's failure is the same answer)
-                pass
-    raise AudioError(f"{path} is not a readable audio file: it is {description}")
+        head = _decode_other(path, SAMPLE_RATE, duration=PROBE_SECONDS)
+    if head.size == 0:
+        raise AudioError(f"{path} holds no audio samples ({describe_file(path)})")
 
 
 def _existing_file(path: str | os.PathLike) -> Path:
@@ -207,18 +193,23 @@ def _decode_soundfile(path: Path, sample_rate: int) -> np.ndarray:
     return np.concatenate(pieces) if pieces else np.zeros(0, np.float32)
 
 
-def _decode_librosa(path: Path, sample_rate: int) -> np.ndarray:
+def _decode_other(path: Path, sample_rate: int, duration: float | None = None) -> np.ndarray:
+    """A file soundfile cannot read, decoded by librosa (its first ``duration`` s; None: all),
+    or AudioError saying what the file looks like (at once for text, an image, an archive: no
+    decoder will read it)."""
     import warnings
 
     import librosa
 
+    description, may_be_audio = _identify(path)
+    if not may_be_audio:
+        raise AudioError(f"{path} is not a readable audio file: it is {description}")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            audio, _ = librosa.load(path, sr=sample_rate, mono=True)
+            audio, _ = librosa.load(path, sr=sample_rate, mono=True, duration=duration)
     except Exception:
-        raise AudioError(f"{path} is not a readable audio file: it is "
-                         f"{describe_file(path)}") from None
+        raise AudioError(f"{path} is not a readable audio file: it is {description}") from None
     return audio.astype(np.float32, copy=False)
 
 
