@@ -26,6 +26,7 @@ is loose. Run ``python -m violinist.models.alignment_eval`` for the table.
 from __future__ import annotations
 
 import csv
+import math
 import os
 import re
 import time
@@ -36,9 +37,10 @@ from pathlib import Path
 import numpy as np
 
 from violinist.models.alignment import (AlignmentConfig, FRAME_RATE, align_score, audio_features)
-from violinist.models.datasets import DEFAULT_BACH_VIOLIN, parse_clock
+from violinist.models.datasets import (DEFAULT_BACH_VIOLIN, movement_audio, movement_offset,
+                                       parse_clock)
 from violinist.models.errors import DatasetError
-from violinist.models.features import SAMPLE_RATE, load_audio
+from violinist.models.features import SAMPLE_RATE
 from violinist.models.notes import Note
 from violinist.models.scores import load_score_versions
 from violinist.models.transcription import transcribe
@@ -90,6 +92,8 @@ class BachEntry:
     alignment_path: Path
     start: float
     played_repeats: tuple[bool, ...] | None
+    end: float = math.inf
+    """The movement's end in the audio file (s; inf: the file's end)."""
 
 
 def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> BachEntry:
@@ -113,7 +117,8 @@ def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> Bach
         score_path=root / "scores" / row["work"].lower() / f"{piece.group(1)}.mxl",
         notes_path=root / "notes" / row["collection"] / f"{name}.csv",
         alignment_path=root / "alignments" / row["collection"] / f"{name}.csv",
-        start=parse_clock(row["start"]), played_repeats=played)
+        start=parse_clock(row["start"]), played_repeats=played,
+        end=parse_clock(row["end"]) if row.get("end") else math.inf)
     for path in (entry.audio_path, entry.score_path, entry.notes_path, entry.alignment_path):
         if not path.is_file():
             raise DatasetError(f"{name!r}: {path} is missing")
@@ -195,7 +200,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     """Align recording ``name``'s score (or ``score_path``) and measure onset errors (ms)."""
     entry = bach_entry(name, root)
     score_path = Path(score_path) if score_path is not None else entry.score_path
-    audio = load_audio(entry.audio_path)
+    audio = movement_audio(entry.audio_path, entry.start, entry.end)
     versions = load_score_versions(score_path)
     in_quarters = load_score_versions(score_path, tempo_bpm=60.0)
     started = time.perf_counter()
@@ -203,7 +208,8 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     result = align_score(audio, versions, config, features=features)
     align_s = time.perf_counter() - started
     notes_table = _table(entry.notes_path, ("onset", "pitch"))
-    times = _table(entry.alignment_path, ("start",))[:, 0] + entry.start
+    times = (_table(entry.alignment_path, ("start",))[:, 0]
+             + entry.start - movement_offset(entry.start))
     if len(notes_table) != len(times):
         raise DatasetError(f"{entry.notes_path} and {entry.alignment_path} differ in rows")
     quarters = in_quarters[result.repeats]

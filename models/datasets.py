@@ -7,7 +7,9 @@ alignments, and Kao & Su's released pickles.
   [{name, piece, violinist, audio, motion, seconds, source}, ...]}``.
 - The *Bach Violin Dataset* (Dong et al., ICASSP 2022): ``info.csv``, ``audio/<collection>/``,
   ``notes/<collection>/<name>.csv`` (score ticks) and ``alignments/<collection>/<name>.csv``
-  (seconds from the movement's start in the audio file, one row per note row).
+  (seconds from the movement's start in the audio file, one row per note row). A source file
+  may hold several movements: a recording is the file's stretch from :data:`MOVEMENT_LEAD_S`
+  before its ``start`` to its ``end`` (:func:`movement_audio`), and its notes count from there.
 - *Kao & Su 2020*'s ``train.pkl`` / ``test.pkl``: 28-D features and 45-D (15 joints x 3)
   keypoints, reshaped here to ``(T, 15, 3)``.
 
@@ -355,11 +357,12 @@ def split_by_fraction(items: Iterable[ItemT], val_fraction: float = 0.1,
 class BachRecording:
     """One aligned recording of the Bach Violin Dataset.
 
-    ``notes`` are sorted by (onset, pitch), in seconds of the audio file's own clock (the
-    alignment's times plus the movement's ``start`` in the file), cleaned by
+    ``start``/``end`` (s) bound the movement in the audio file, which may hold other movements
+    too; the recording's audio is the file from :attr:`audio_offset` to ``end``
+    (:meth:`audio`). ``notes`` are sorted by (onset, pitch), in seconds of that audio's clock
+    (the alignment's times plus ``start - audio_offset``), cleaned by
     :func:`violinist.models.notes.clean_notes`; ``clean_report`` says what the cleaner repaired or
-    dropped. ``piece`` is e.g. ``"bwv1002_mov6"``; ``start``/``end`` (s) bound the movement in
-    the audio file.
+    dropped. ``piece`` is e.g. ``"bwv1002_mov6"``.
     """
 
     name: str
@@ -373,6 +376,50 @@ class BachRecording:
     start: float
     end: float
     clean_report: CleanReport = CleanReport()
+
+    @property
+    def audio_offset(self) -> float:
+        """Where the recording's audio starts in the file (s): :func:`movement_offset`."""
+        return movement_offset(self.start)
+
+    @property
+    def seconds(self) -> float:
+        """The recording's length (s) from :attr:`audio_offset` to ``end`` (inf when info.csv
+        gives no end: the file's end)."""
+        return self.end - self.audio_offset
+
+    def audio(self) -> np.ndarray:
+        """The movement's samples (n,), mono float32 at 44.1 kHz: :func:`movement_audio`."""
+        return movement_audio(self.audio_path, self.start, self.end)
+
+
+MOVEMENT_LEAD_S = 1.0
+"""Audio kept before a movement's listed start (s). info.csv gives starts to the second, and
+the notes of a movement whose file starts 1 s before its first note lie on the audio's onsets
+when counted from the file's start; a file holding several movements gives each its own
+stretch, from this long before its start (or the file's start) to its end."""
+
+
+def movement_offset(start: float) -> float:
+    """Where a movement listed at ``start`` s begins in its file (s): ``start -``
+    :data:`MOVEMENT_LEAD_S`, at least 0."""
+    return max(0.0, float(start) - MOVEMENT_LEAD_S)
+
+
+def movement_audio(path: str | os.PathLike, start: float, end: float = math.inf) -> np.ndarray:
+    """The samples (n,) (mono float32, 44.1 kHz) of the movement listed from ``start`` to
+    ``end`` s in the audio file ``path``: from :func:`movement_offset` to ``end`` (or the file's
+    end). AudioError (one line) when the file does not decode or the stretch holds nothing."""
+    from violinist.models.errors import AudioError
+    from violinist.models.features import SAMPLE_RATE
+
+    audio = load_audio(path)
+    first = int(round(movement_offset(start) * SAMPLE_RATE))
+    last = len(audio) if not math.isfinite(end) else min(len(audio), int(round(end * SAMPLE_RATE)))
+    if last <= first:
+        raise AudioError(f"{path}: the movement from {start:g} s to {end:g} s lies past the "
+                         f"audio's end ({len(audio) / SAMPLE_RATE:.1f} s)")
+    return audio[first:last]
 
 
 def parse_clock(text: str) -> float:
@@ -417,7 +464,8 @@ def _numbers(rows: list[dict[str, str]], columns: Sequence[str]
 
 def _aligned_notes(notes_path: Path, alignment_path: Path, start: float
                    ) -> tuple[list[Note], CleanReport]:
-    """The score's notes at the alignment's times (+ ``start``), cleaned -> (notes, report).
+    """The score's notes at the alignment's times (+ ``start``, the movement's start in its
+    recording's audio), cleaned -> (notes, report).
 
     A row of either file that holds no number where one belongs (or a pitch or velocity that is
     not finite) loses its note, counted as unreadable; bad times (zero length, NaN, overlaps,
@@ -471,7 +519,8 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
         end = parse_clock(row["end"]) if row.get("end") else math.inf
         work = row.get("work") or ""
         mov = row.get("mov") or ""
-        notes, report = _aligned_notes(notes_path, alignment_path, start)
+        notes, report = _aligned_notes(notes_path, alignment_path,
+                                       start - movement_offset(start))
         recordings.append(BachRecording(
             name=name, collection=collection, audio_path=audio_path, notes=notes,
             piece=f"{work.lower()}_mov{mov}" if work and mov else name,

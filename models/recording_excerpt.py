@@ -131,7 +131,8 @@ def cut_excerpt(root: str | os.PathLike | None = None, excerpt: RecordingExcerpt
         if done.returncode != 0:
             raise DatasetError(f"ffmpeg could not cut {recording.audio_path}: "
                                f"{done.stderr.strip().splitlines()[-1:]}")
-    notes = excerpt_notes(recording.notes, excerpt.start_s, excerpt.end_s)
+    offset = recording.audio_offset  # the recording's notes count from there in the file
+    notes = excerpt_notes(recording.notes, excerpt.start_s - offset, excerpt.end_s - offset)
     write_notes(paths["csv"], notes)
     info = {
         "name": excerpt.name,

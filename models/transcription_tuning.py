@@ -27,7 +27,6 @@ import numpy as np
 
 from violinist.models.datasets import DEFAULT_BACH_VIOLIN, BachRecording, load_bach_violin
 from violinist.models.errors import DatasetError
-from violinist.models.features import load_audio
 from violinist.models.io import atomic_path
 from violinist.models.metrics import shifted_transcription_scores, transcription_scores
 from violinist.models.transcription import (FRAME_RATE, Posteriors, TranscriptionConfig,
@@ -69,14 +68,15 @@ _DECODE_FIELDS = ("onset_threshold", "low_onset_threshold", "frame_threshold", "
 
 def cached_posteriors(recording: BachRecording, cache_dir: str | os.PathLike = DEFAULT_CACHE,
                       threads: int = 0) -> Posteriors:
-    """The model's posteriors for ``recording``: read from ``cache_dir/<name>.npz`` when there,
-    else computed and written (atomically)."""
+    """The model's posteriors for ``recording``'s audio (:meth:`BachRecording.audio`, the
+    movement's stretch of its file): read from ``cache_dir/<name>.<offset>-<end>.npz`` when
+    there, else computed and written (atomically)."""
     cache_dir = Path(cache_dir)
-    path = cache_dir / f"{recording.name}.npz"
+    path = cache_dir / f"{recording.name}.{recording.audio_offset:.3f}-{recording.end:.3f}.npz"
     if path.is_file():
         with np.load(path) as data:
             return Posteriors(note=data["note"], onset=data["onset"])
-    post = posteriors(load_audio(recording.audio_path), keep_contour=False, threads=threads)
+    post = posteriors(recording.audio(), keep_contour=False, threads=threads)
     cache_dir.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         np.savez(tmp, note=post.note, onset=post.onset)

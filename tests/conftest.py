@@ -103,6 +103,39 @@ def bach_dir() -> Path:
     return DEFAULT_BACH_VIOLIN
 
 
+BACH_INFO_HEADER = ("filename,collection,violinist,violinist_name,work,title,mov,movement,"
+                    "source_filename,start,end,length,repeat1,repeat2,score_filename,"
+                    "baroque_tuning\n")
+
+
+@pytest.fixture
+def two_movements(tmp_path) -> tuple[Path, np.ndarray]:
+    """A Bach Violin Dataset layout whose one 10-s file (``audio/cat/cat.wav``, 44.1 kHz)
+    holds two movements: ``cat_bwv1001_mov1`` from 0 to 4 s (A4 tones) and
+    ``cat_bwv1001_mov2`` from 5 to 10 s (E5 tones), each aligned from its own start (notes at
+    0.5-1.5 and 1.5-3.0 s after it: A4, B4 and E5, F#5) -> (root, the file's samples)."""
+    import soundfile as sf
+
+    sr = TONE_SAMPLE_RATE
+    root = tmp_path / "bach"
+    rows = [f"cat_bwv1001_mov{m},cat,cat,Cat C,BWV1001,Sonata No. 1,{m},M{m},cat.wav,{a},{b},"
+            "0:00:04,0,0,x,0\n" for m, a, b in ((1, "0:00:00", "0:00:04"),
+                                               (2, "0:00:05", "0:00:10"))]
+    for sub in ("audio", "notes", "alignments"):
+        (root / sub / "cat").mkdir(parents=True)
+    (root / "info.csv").write_text(BACH_INFO_HEADER + "".join(rows))
+    t = np.arange(10 * sr) / sr
+    audio = np.where(t < 4.5, 0.2 * np.sin(2 * np.pi * 440.0 * t),
+                     0.2 * np.sin(2 * np.pi * 659.3 * t)).astype(np.float32)
+    sf.write(root / "audio/cat/cat.wav", audio, sr)
+    for m, pitch in ((1, 69), (2, 76)):
+        (root / f"notes/cat/cat_bwv1001_mov{m}.csv").write_text(
+            f"onset,offset,pitch,velocity\n0,12,{pitch},64\n12,24,{pitch + 2},64\n")
+        (root / f"alignments/cat/cat_bwv1001_mov{m}.csv").write_text(
+            "start,end\n0.5,1.5\n1.5,3.0\n")
+    return root, sf.read(root / "audio/cat/cat.wav", dtype="float32")[0]
+
+
 # A few capsules named like the MJCF violinist (each geom's name starts with its part) and
 # coloured the same way, by materials: the clothes dark, the "figure_<part>" materials red, blue
 # and green, so that only the figure preset makes the arms red or blue; "r_closeup"/"l_closeup"

@@ -255,7 +255,7 @@ def shared_motions(request, bach_dir, tmp_path_factory):
     transcriber = notes_sources.transcriber(tmp_path_factory.mktemp("transcriptions"))
     made = []
     for recording in recordings:
-        audio = me.recording_audio(recording)
+        audio = recording.audio()
         frames = num_frames(len(audio))
         if request.param == "transcription":
             others = [r for r in recordings if r.name != recording.name]

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from violinist.models.datasets import (INDEX_NAME, BachRecording, DatasetEntry, KaoSuTest,
-                                       bach_clean_summary, load_bach_violin, load_dataset,
-                                       load_kao_su_test, load_kao_su_train, parse_clock,
+from violinist.models.datasets import (INDEX_NAME, MOVEMENT_LEAD_S, BachRecording,
+                                       DatasetEntry, KaoSuTest, bach_clean_summary,
+                                       load_bach_violin, load_dataset, load_kao_su_test,
+                                       load_kao_su_train, movement_audio, parse_clock,
                                        split_by_fraction, split_by_piece, write_index)
 from violinist.models.errors import DatasetError
 from violinist.models.notes import REPAIRED_NOTE_S, Note
@@ -278,17 +279,39 @@ def _bach_copy(root: Path, start: str = "0:00:02") -> Path:
     return root
 
 
-def test_bach_copy_adds_the_movement_start(tmp_path):
+def test_bach_copy_counts_from_a_second_before_the_movement_start(tmp_path):
     recordings = load_bach_violin(_bach_copy(tmp_path))
     assert [r.name for r in recordings] == ["ann_bwv1001_mov1"]  # bob has no alignment
     ann = recordings[0]
     assert isinstance(ann, BachRecording)
-    assert ann.notes == [Note(2.5, 3.25, 67, 64), Note(2.5, 3.25, 74, 70), Note(3.25, 4.0, 79, 80)]
+    assert ann.start == 2.0 and ann.end == 10.0
+    assert ann.audio_offset == 2.0 - MOVEMENT_LEAD_S == 1.0 and ann.seconds == 9.0
+    # alignment times + start, counted from the audio's offset in the file
+    assert ann.notes == [Note(1.5, 2.25, 67, 64), Note(1.5, 2.25, 74, 70), Note(2.25, 3.0, 79, 80)]
     assert all(type(n.onset) is float for n in ann.notes)
     assert ann.piece == "bwv1001_mov1" and ann.violinist == "Ann A" and ann.collection == "ann"
     assert ann.movement == "Adagio" and ann.work == "BWV1001"
-    assert ann.start == 2.0 and ann.end == 10.0
     assert ann.audio_path == tmp_path / "audio" / "ann" / "ann.wav"
+
+
+def test_a_file_of_two_movements_gives_each_its_own_audio_and_clock(two_movements):
+    root, samples = two_movements
+    first, second = load_bach_violin(root)
+    assert (first.audio_offset, first.seconds) == (0.0, 4.0)
+    assert (second.audio_offset, second.seconds) == (4.0, 6.0)
+    np.testing.assert_array_equal(first.audio(), samples[:4 * SR])
+    np.testing.assert_array_equal(second.audio(), samples[4 * SR:10 * SR])
+    # the second movement's notes: its alignment + 5 s in the file, 4 s into its audio
+    assert [(n.onset, n.pitch) for n in second.notes] == [(1.5, 76), (2.5, 78)]
+    assert [(n.onset, n.pitch) for n in first.notes] == [(0.5, 69), (1.5, 71)]
+
+
+def test_a_movement_past_the_audio_s_end_is_one_line(two_movements):
+    from violinist.models.errors import AudioError
+
+    root, _ = two_movements
+    with pytest.raises(AudioError, match=r"lies past the audio's end \(10.0 s\)"):
+        movement_audio(root / "audio/cat/cat.wav", 12.0, 20.0)
 
 
 def test_bach_copy_without_audio_is_left_out(tmp_path):
@@ -322,8 +345,9 @@ def test_bach_copy_repairs_zero_length_notes_and_counts_them(tmp_path):
     assert ann.clean_report.summary() == "notes: 3 kept; repaired 2 zero-length"
     assert bach_clean_summary([ann, ann]) == "2 recordings: notes: 6 kept; repaired 4 zero-length"
     # The first ends after REPAIRED_NOTE_S (no later onset comes sooner); the last likewise.
-    assert ann.notes == [Note(2.5, 2.5 + REPAIRED_NOTE_S, 67, 64), Note(2.5, 3.25, 74, 70),
-                         Note(3.25, 3.25 + REPAIRED_NOTE_S, 79, 80)]
+    # (times from the audio's offset, 1 s into the file: the start, 2 s, less the lead)
+    assert ann.notes == [Note(1.5, 1.5 + REPAIRED_NOTE_S, 67, 64), Note(1.5, 2.25, 74, 70),
+                         Note(2.25, 2.25 + REPAIRED_NOTE_S, 79, 80)]
 
 
 def test_bach_copy_bad_rows_are_dropped_and_counted(tmp_path):
@@ -333,7 +357,7 @@ def test_bach_copy_bad_rows_are_dropped_and_counted(tmp_path):
     (root / "alignments/ann/ann_bwv1001_mov1.csv").write_text(
         "start,end\n0.5,1.25\n0.5,1.25\n1.25,2.0\nnan,2.5\n")
     (ann,) = load_bach_violin(root)
-    assert ann.notes == [Note(2.5, 3.25, 67, 64)]
+    assert ann.notes == [Note(1.5, 2.25, 67, 64)]
     assert ann.clean_report.summary() == ("notes: 1 kept; dropped 1 duplicate, "
                                           "1 non-finite time, 1 unreadable row")
 
@@ -424,6 +448,7 @@ def test_shared_bach_onsets_line_up_with_the_audio(bach_dir):
         at_random = _onset_score(envelope, rng.uniform(onsets[0], onsets[-1], size=2_000))
         assert at_onsets > 1.5 * np.median(envelope), r.name
         assert at_onsets > 1.15 * at_random, r.name
+        assert r.audio_offset == 0.0  # each shared movement has its own file: its clock
         if r.start > 0:  # without the movement's start the notes fall off their onsets
             assert at_onsets > 1.1 * _onset_score(envelope, onsets - r.start), r.name
 

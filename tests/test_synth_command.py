@@ -273,3 +273,20 @@ def test_bach_alignment_with_zero_length_notes_is_repaired_and_counted(
     motion = entry.load_motion()
     # The repaired A4 (1.0 s) sounds on the A string, the G3 before it on the G string.
     assert motion.annotations["string"][15] == 0 and motion.annotations["string"][30] == 2
+
+
+def test_bach_movements_of_one_file_are_cut_from_it(two_movements, tmp_path: Path) -> None:
+    """A file holding two movements: each pair is its movement's stretch of the file (a
+    second before its start to its end), the motion playing its notes there."""
+    root, samples = two_movements
+    out = tmp_path / "out"
+    assert _synth("--bach-violin", str(root), "-o", str(out), "--no-progress") == 0
+    entries = {entry.name: entry for entry in load_dataset(out)}
+    second = entries["cat_bwv1001_mov2"]
+    assert entries["cat_bwv1001_mov1"].seconds == pytest.approx(4.0)
+    assert second.seconds == pytest.approx(6.0)
+    audio = second.load_audio()
+    np.testing.assert_allclose(audio, samples[4 * SAMPLE_RATE:10 * SAMPLE_RATE], atol=1e-4)
+    pitch = second.load_motion().annotations["pitch"]
+    # E5 from 1.5 s, F#5 from 2.5 s of the movement's audio (5.5 and 6.5 s into the file)
+    assert pitch[int(2.0 * 30)] == 76 and pitch[int(3.0 * 30)] == 78 and pitch[15] == 0

@@ -427,3 +427,22 @@ def test_leave_one_out_tunes_on_the_others_only():
     assert result["all"]["config"]["onset_threshold"] == 0.3 and result["grid_size"] == 2
     configs = grid_configs(grid)
     assert criterion([evaluate_config(configs[1], posts[0], recordings[0])]) == 0.0
+
+
+def test_cached_posteriors_hear_only_their_movement(two_movements, tmp_path):
+    """A file of two movements: each recording's posteriors cover its own stretch of the file
+    (cached apart); the second's notes are the second movement's pitch, the first's A4 heard
+    only in the lead before it (its tone lasts to 4.5 s in the file, 0.5 s into the second)."""
+    from violinist.models.datasets import load_bach_violin
+    from violinist.models.transcription import notes_from_posteriors
+    from violinist.models.transcription_tuning import cached_posteriors
+
+    root, _ = two_movements
+    first, second = load_bach_violin(root)
+    posts = [cached_posteriors(r, tmp_path / "cache") for r in (first, second)]
+    assert [round(p.seconds) for p in posts] == [4, 6]
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 2
+    notes = notes_from_posteriors(posts[1]).notes
+    assert {n.pitch for n in notes if n.offset > 0.7} == {76}
+    assert all(n.offset <= 0.7 for n in notes if n.pitch == 69)
+    assert cached_posteriors(second, tmp_path / "cache").note.shape == posts[1].note.shape

@@ -171,17 +171,6 @@ def from_performance(performance: Any, notes: Sequence[Note] | None = None,
 # --------------------------------------------------------------------------- making motion
 
 
-def recording_audio(recording: Any) -> np.ndarray:
-    """A Bach Violin Dataset recording's mono 44.1 kHz samples (n,), cut at the movement's
-    end as ``violinist synth --bach-violin`` cuts it."""
-    from violinist.models.features import SAMPLE_RATE, load_audio
-
-    audio = load_audio(recording.audio_path)
-    if recording.end < len(audio) / SAMPLE_RATE:
-        audio = audio[:int(round(recording.end * SAMPLE_RATE))]
-    return audio
-
-
 def ground_truth(notes: Sequence[Note], frames: int, style: Any = None, *, seed: int = 0
                  ) -> SourceMotion:
     """The performer's motion (``style``, default ``PerformerStyle()``) for a recording's
@@ -627,13 +616,13 @@ def evaluate_recordings(recordings: Sequence[Any], config: RunConfig,
             style_key = repr(style)
             others = [r for r in recordings if r.name != recording.name]
             bar.set_postfix_str(f"{recording.name}: audio")
-            audio = recording_audio(recording)
+            audio = recording.audio()
             notes = list(recording.notes)
             if config.max_seconds is not None:
                 audio = audio[:int(round(config.max_seconds * SAMPLE_RATE))]
                 notes = _cut_notes(notes, config.max_seconds)
             T = num_frames(len(audio))
-            audio_key = content_key(recording.audio_path, len(audio))
+            audio_key = content_key(recording.audio_path, recording.audio_offset, len(audio))
             bar.update()
             bar.set_postfix_str(f"{recording.name}: ground truth")
             truth = cached(config.cache_dir, content_key("truth", notes, T, style_key,
@@ -715,6 +704,6 @@ __all__ = [
     "NOTES_DDPG_ROW", "NOTES_ROW", "NOT_HELD_OUT", "ORACLE_ROW",
     "PENETRATION_COUNT_DEPTH_M", "ROWS", "SCORE_DDPG_ROW", "STROKE_TOLERANCES", "SourceMotion",
     "a2b_motions", "cached", "content_key", "from_performance", "ground_truth", "motion_stats",
-    "notes_motion", "pool_stats", "recording_audio", "summary_rows",
+    "notes_motion", "pool_stats", "summary_rows",
     "table_row",
 ]

@@ -122,7 +122,8 @@ def plan_rule_table(config: Any, recordings: Sequence[Any], posts: Sequence[Any]
     from violinist.models.transcription import decode_notes, postprocess, to_notes
 
     decoded = [decode_notes(post, config) for post in posts]
-    frames = [int(round(r.end * FPS)) + 1 for r in recordings]
+    frames = [int(round((r.seconds if np.isfinite(r.seconds) else post.seconds) * FPS)) + 1
+              for r, post in zip(recordings, posts)]
     truths = [scored_plan(r.notes, T) for r, T in zip(recordings, frames)]
     names = list(grid)
     candidates = [replace(config, **dict(zip(names, values)))

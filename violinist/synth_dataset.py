@@ -56,7 +56,7 @@ class SynthJob:
         """Make the audio and the motion, write both into ``out``; return the DatasetEntry."""
         from violinist.models.augment import cut_notes, pitch_shift, time_stretch
         from violinist.models.datasets import DatasetEntry
-        from violinist.models.features import load_audio, num_frames
+        from violinist.models.features import num_frames
         from violinist.models.music import SAMPLE_RATE
         from violinist.sim.performer import perform
         from violinist.sim.synth import synth_style_for, synthesize, write_wav
@@ -64,8 +64,8 @@ class SynthJob:
         notes = cut_notes(self.notes, max_seconds, self.name)
         audio_name, motion_name = self.file_names()
         if self.recording is not None:
-            audio = load_audio(self.recording.audio_path)
-            end = self.recording.end / self.tempo
+            audio = self.recording.audio()
+            end = self.recording.seconds / self.tempo
             end = end if max_seconds is None else min(end, max_seconds)
             if self.tempo != 1.0:
                 audio = time_stretch(audio, self.tempo, end)
@@ -206,13 +206,14 @@ def synth_job_key(job: SynthJob, max_seconds: float | None) -> str:
         audio = Path(job.recording.audio_path)
         digest.update(file_digest(audio).encode() if audio.is_file()
                       else f"missing:{audio}".encode())
-        end = job.recording.end
+        end, offset = job.recording.end, job.recording.audio_offset
     else:
-        end = None
+        end = offset = None
     settings = {
         "name": job.name, "piece": job.piece, "violinist": job.violinist,
         "notes": [_plain(note) for note in job.notes], "style": _plain(job.style),
         "seed": job.seed, "tempo": job.tempo, "transpose": job.transpose, "end": end,
+        "audio_offset": offset,
         "max_seconds": max_seconds, "version": SYNTH_KEY_VERSION}
     digest.update(json.dumps(settings, sort_keys=True).encode())
     return digest.hexdigest()
