@@ -142,6 +142,15 @@ class AlignmentFeatures:
     def num_frames(self) -> int:
         return int(self.chroma.shape[0])
 
+    def transposed(self, semitones: int) -> "AlignmentFeatures":
+        """The features heard ``semitones`` higher (the 12 pitch classes rotated, silence and
+        onsets kept): a low-tuned violin's recording read at the pitches its score writes."""
+        if int(semitones) == 0:
+            return self
+        chroma = self.chroma.copy()
+        chroma[:, :12] = np.roll(self.chroma[:, :12], int(semitones), axis=1)
+        return AlignmentFeatures(chroma=chroma, onset=self.onset)
+
 
 @dataclass(frozen=True)
 class DTWPlan:
@@ -496,14 +505,17 @@ notes."""
 def align_score(audio: np.ndarray, score: Sequence[Note] | ScoreVersions,
                 config: AlignmentConfig = AlignmentConfig(), *,
                 score_renderer: Callable[[list[Note]], np.ndarray] | None = None,
-                features: AlignmentFeatures | None = None) -> ScoreAlignment:
+                features: AlignmentFeatures | None = None, semitones: int = 0
+                ) -> ScoreAlignment:
     """Align a score to a recording.
 
     ``audio``: mono float32 at 44.1 kHz (n,); ``score``: notes in score seconds, or several
     versions of them (repeats taken or not; the cheapest alignment wins). ``score_renderer``
     turns notes into 44.1 kHz audio whose features replace the chroma template;
-    ``features`` reuses this recording's :func:`audio_features`. Raises ScoreError for an
-    empty score, AudioError for unusable audio.
+    ``features`` reuses this recording's :func:`audio_features`; ``semitones`` is how far
+    below the score the recording sounds (a low-tuned violin,
+    :func:`~violinist.models.music.tuning_semitones`). Raises ScoreError for an empty score,
+    AudioError for unusable audio.
     """
     versions: dict[tuple[bool, ...] | None, list[Note]]
     if isinstance(score, Mapping):
@@ -512,7 +524,8 @@ def align_score(audio: np.ndarray, score: Sequence[Note] | ScoreVersions,
         versions = {tuple(k): validate_notes(list(v)) for k, v in score.items()}
     else:
         versions = {None: validate_notes(list(score))}
-    audio_feats = features if features is not None else audio_features(audio)
+    audio_feats = (features if features is not None else audio_features(audio)
+                   ).transposed(semitones)
     versions = {key: _to_sounding_length(notes, audio_feats) for key, notes in versions.items()}
     references = {}
     for key, notes in versions.items():
@@ -546,20 +559,22 @@ def align_score(audio: np.ndarray, score: Sequence[Note] | ScoreVersions,
 
 
 def align_score_file(audio: np.ndarray, path: str | os.PathLike,
-                     config: AlignmentConfig = AlignmentConfig()) -> ScoreAlignment:
-    """Align the score in ``path`` to ``audio`` (mono 44.1 kHz): MusicXML with every repeat
-    version tried (:func:`violinist.models.scores.load_score_versions`); any other notes file
+                     config: AlignmentConfig = AlignmentConfig(), *, semitones: int = 0
+                     ) -> ScoreAlignment:
+    """Align the score in ``path`` to ``audio`` (mono 44.1 kHz, sounding ``semitones`` below
+    it: :func:`align_score`): MusicXML with every repeat version tried
+    (:func:`violinist.models.scores.load_score_versions`); any other notes file
     (:func:`violinist.models.notes_io.read_notes`: MIDI, CSV, JSON) with its notes as they are."""
     from violinist.models.notes_io import NOTES_SUFFIXES, read_notes
     from violinist.models.scores import SCORE_SUFFIXES, load_score_versions
 
     path = Path(path)
     if path.suffix.lower() in SCORE_SUFFIXES:
-        return align_score(audio, load_score_versions(path), config)
+        return align_score(audio, load_score_versions(path), config, semitones=semitones)
     if path.suffix.lower() not in NOTES_SUFFIXES:
         raise ScoreError(f"{path} is not a score: expected one of "
                          f"{', '.join(SCORE_SUFFIXES + NOTES_SUFFIXES)}")
     notes, _ = read_notes(path)
     if not notes:
         raise ScoreError(f"{path} holds no notes to align")
-    return align_score(audio, notes, config)
+    return align_score(audio, notes, config, semitones=semitones)

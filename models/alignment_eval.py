@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from violinist.models.alignment import (AlignmentConfig, FRAME_RATE, align_score, audio_features)
-from violinist.models.datasets import (DEFAULT_BACH_VIOLIN, movement_audio, movement_offset,
-                                       parse_clock)
+from violinist.models.datasets import (DEFAULT_BACH_VIOLIN, info_tuning_semitones,
+                                       movement_audio, movement_offset, parse_clock)
 from violinist.models.errors import DatasetError
 from violinist.models.features import SAMPLE_RATE
 from violinist.models.notes import Note
@@ -94,6 +94,8 @@ class BachEntry:
     played_repeats: tuple[bool, ...] | None
     end: float = math.inf
     """The movement's end in the audio file (s; inf: the file's end)."""
+    semitones: int = 0
+    """How far below its score the recording sounds (1: baroque tuning, A4 = 415 Hz)."""
 
 
 def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> BachEntry:
@@ -118,7 +120,8 @@ def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> Bach
         notes_path=root / "notes" / row["collection"] / f"{name}.csv",
         alignment_path=root / "alignments" / row["collection"] / f"{name}.csv",
         start=parse_clock(row["start"]), played_repeats=played,
-        end=parse_clock(row["end"]) if row.get("end") else math.inf)
+        end=parse_clock(row["end"]) if row.get("end") else math.inf,
+        semitones=info_tuning_semitones(row))
     for path in (entry.audio_path, entry.score_path, entry.notes_path, entry.alignment_path):
         if not path.is_file():
             raise DatasetError(f"{name!r}: {path} is missing")
@@ -205,7 +208,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     in_quarters = load_score_versions(score_path, tempo_bpm=60.0)
     started = time.perf_counter()
     features = audio_features(audio)
-    result = align_score(audio, versions, config, features=features)
+    result = align_score(audio, versions, config, features=features, semitones=entry.semitones)
     align_s = time.perf_counter() - started
     notes_table = _table(entry.notes_path, ("onset", "pitch"))
     times = (_table(entry.alignment_path, ("start",))[:, 0]
@@ -215,7 +218,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     quarters = in_quarters[result.repeats]
     errors, rows = matched_onset_errors(result.notes, quarters, notes_table[:, 0],
                                         notes_table[:, 1], times)
-    transcribed = transcribe(audio).notes
+    transcribed = transcribe(audio, semitones=entry.semitones).notes
     aligned_onsets = times[rows] + errors
     to_transcription = onset_distances_ms(aligned_onsets, notes_table[rows, 1], transcribed)
     reference_to_transcription = onset_distances_ms(times[rows], notes_table[rows, 1],

@@ -34,6 +34,7 @@ import numpy as np
 from violinist.models.errors import DatasetError, SkeletonError
 from violinist.models.features import FEATURE_DIM, load_audio
 from violinist.models.io import atomic_path
+from violinist.models.music import BAROQUE_A4_HZ, CONCERT_A4_HZ, tuning_semitones
 from violinist.models.notes import CleanReport, Note, clean_notes
 from violinist.models.skeleton import NUM_JOINTS, SkeletonSequence
 
@@ -362,7 +363,8 @@ class BachRecording:
     (:meth:`audio`). ``notes`` are sorted by (onset, pitch), in seconds of that audio's clock
     (the alignment's times plus ``start - audio_offset``), cleaned by
     :func:`violinist.models.notes.clean_notes`; ``clean_report`` says what the cleaner repaired or
-    dropped. ``piece`` is e.g. ``"bwv1002_mov6"``.
+    dropped. ``piece`` is e.g. ``"bwv1002_mov6"``. ``tuning_semitones``: how far below its
+    (written) notes the recording sounds, :func:`info_tuning_semitones`.
     """
 
     name: str
@@ -376,6 +378,7 @@ class BachRecording:
     start: float
     end: float
     clean_report: CleanReport = CleanReport()
+    tuning_semitones: int = 0
 
     @property
     def audio_offset(self) -> float:
@@ -420,6 +423,14 @@ def movement_audio(path: str | os.PathLike, start: float, end: float = math.inf)
         raise AudioError(f"{path}: the movement from {start:g} s to {end:g} s lies past the "
                          f"audio's end ({len(audio) / SAMPLE_RATE:.1f} s)")
     return audio[first:last]
+
+
+def info_tuning_semitones(row: Mapping[str, str]) -> int:
+    """How far below its notes an info.csv row's recording sounds (semitones,
+    :func:`violinist.models.music.tuning_semitones`): 1 where ``baroque_tuning`` is 1 (the
+    violin tuned to A4 = 415 Hz), else 0."""
+    baroque = (row.get("baroque_tuning") or "0").strip() == "1"
+    return tuning_semitones(BAROQUE_A4_HZ if baroque else CONCERT_A4_HZ)
 
 
 def parse_clock(text: str) -> float:
@@ -526,7 +537,7 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
             piece=f"{work.lower()}_mov{mov}" if work and mov else name,
             violinist=row.get("violinist_name") or row.get("violinist") or collection,
             work=work, movement=row.get("movement") or "", start=start, end=end,
-            clean_report=report))
+            clean_report=report, tuning_semitones=info_tuning_semitones(row)))
     if not recordings:
         raise DatasetError(f"no recording in {root} has notes, an alignment and audio")
     return sorted(recordings, key=lambda r: r.name)

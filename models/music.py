@@ -4,6 +4,10 @@ sample rate, the feature hop and the frame rate of every motion (as robopianist 
 
 from __future__ import annotations
 
+import math
+
+from violinist.models.errors import AudioError
+
 STRINGS: tuple[str, ...] = ("G", "D", "A", "E")
 """The violin's strings, lowest first; string indices 0-3 everywhere follow this order."""
 OPEN_PITCHES: tuple[int, ...] = (55, 62, 69, 76)
@@ -15,6 +19,22 @@ VIOLIN_HIGHEST = 103
 """MIDI pitch G7: the top of the playable range on the E string."""
 SEMITONES_ON_STRING = VIOLIN_HIGHEST - OPEN_PITCHES[-1]
 """Highest stop above its open pitch on any string (27: the E string up to G7)."""
+
+CONCERT_A4_HZ = 440.0
+"""The A the open strings are tuned from, unless a recording says otherwise (Hz)."""
+BAROQUE_A4_HZ = 415.0
+"""Baroque pitch (Hz): a violin tuned to it sounds each written note about a semitone low (the
+Bach Violin Dataset's ``baroque_tuning`` recordings)."""
+
+
+def tuning_semitones(a4_hz: float) -> int:
+    """Semitones from the pitch heard to the pitch fingered on a violin tuned to A4 =
+    ``a4_hz`` Hz: ``round(12 log2(440 / a4_hz))`` (+1 at 415 Hz, 0 at 440). A player on a
+    low-tuned violin stops the written note; the recording sounds it lower."""
+    if not (math.isfinite(a4_hz) and 300.0 <= a4_hz <= 500.0):
+        raise AudioError(f"the tuning's A4 must be 300-500 Hz, got {a4_hz:g}")
+    return int(round(12.0 * math.log2(CONCERT_A4_HZ / a4_hz)))
+
 
 SAMPLE_RATE = 44_100
 """Audio samples per second everywhere (decoding, features, synthesis, exports)."""

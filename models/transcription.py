@@ -189,6 +189,24 @@ class Posteriors:
     def seconds(self) -> float:
         return self.frames / FRAME_RATE
 
+    def transposed(self, semitones: int) -> "Posteriors":
+        """The posteriors heard ``semitones`` higher (every pitch bin moved up, the bins left
+        empty at the edge 0; the contour dropped): a recording on a violin tuned
+        :func:`~violinist.models.music.tuning_semitones` low read at the pitches fingered."""
+        k = int(semitones)
+        if k == 0:
+            return self
+
+        def shift(a: np.ndarray) -> np.ndarray:
+            out = np.zeros_like(a)
+            if k > 0:
+                out[:, k:] = a[:, :-k]
+            else:
+                out[:, :k] = a[:, -k:]
+            return out
+
+        return Posteriors(note=shift(self.note), onset=shift(self.onset))
+
 
 @dataclass(frozen=True)
 class NoteEvent:
@@ -719,15 +737,17 @@ def notes_from_posteriors(post: Posteriors,
 
 def transcribe(audio: np.ndarray, sample_rate: int = SAMPLE_RATE, *,
                config: TranscriptionConfig = TranscriptionConfig(), progress: bool = False,
-               threads: int = 0) -> Transcription:
-    """Mono float audio (n,) at ``sample_rate`` Hz -> :class:`Transcription` (notes in s).
+               threads: int = 0, semitones: int = 0) -> Transcription:
+    """Mono float audio (n,) at ``sample_rate`` Hz -> :class:`Transcription` (notes in s), the
+    pitches heard raised by ``semitones`` (a low-tuned violin's fingered notes:
+    :meth:`Posteriors.transposed`).
 
     Silence or noise gives no notes. Raises AudioError for bad audio, CheckpointError when the
     model is not installed.
     """
     post = posteriors(audio, sample_rate, keep_contour=False, progress=progress,
                       threads=threads)
-    return notes_from_posteriors(post, config)
+    return notes_from_posteriors(post.transposed(semitones), config)
 
 
 def _sorted(events: Sequence[NoteEvent]) -> list[NoteEvent]:

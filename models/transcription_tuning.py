@@ -69,18 +69,22 @@ _DECODE_FIELDS = ("onset_threshold", "low_onset_threshold", "frame_threshold", "
 def cached_posteriors(recording: BachRecording, cache_dir: str | os.PathLike = DEFAULT_CACHE,
                       threads: int = 0) -> Posteriors:
     """The model's posteriors for ``recording``'s audio (:meth:`BachRecording.audio`, the
-    movement's stretch of its file): read from ``cache_dir/<name>.<offset>-<end>.npz`` when
-    there, else computed and written (atomically)."""
+    movement's stretch of its file), read at the pitches its notes write
+    (:meth:`Posteriors.transposed` by :attr:`BachRecording.tuning_semitones`: a baroque-tuned
+    violin sounds them a semitone low). The model's own output is kept in
+    ``cache_dir/<name>.<offset>-<end>.npz``: read from there when there, else computed and
+    written (atomically)."""
     cache_dir = Path(cache_dir)
     path = cache_dir / f"{recording.name}.{recording.audio_offset:.3f}-{recording.end:.3f}.npz"
     if path.is_file():
         with np.load(path) as data:
-            return Posteriors(note=data["note"], onset=data["onset"])
+            return Posteriors(note=data["note"], onset=data["onset"]).transposed(
+                recording.tuning_semitones)
     post = posteriors(recording.audio(), keep_contour=False, threads=threads)
     cache_dir.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         np.savez(tmp, note=post.note, onset=post.onset)
-    return post
+    return post.transposed(recording.tuning_semitones)
 
 
 def grid_configs(grid: Mapping[str, Sequence] = GRID,

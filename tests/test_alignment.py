@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from violinist.models.alignment import (FRAME_RATE, AlignmentConfig, align_score, dtw_plan,
-                                        score_features)
+from violinist.models.alignment import (FRAME_RATE, AlignmentConfig, align_score,
+                                        audio_features, dtw_plan, score_features)
 from violinist.models.datasets import DEFAULT_BACH_VIOLIN
 from violinist.models.errors import ScoreError
 from violinist.models.notes import NO_SLUR, Note
@@ -245,3 +245,24 @@ def test_alignment_table_command_says_a_missing_dataset_in_one_line(tmp_path, ca
     assert main(["--root", str(tmp_path / "absent")]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("alignment_eval: error:") and "\n" not in err
+
+
+def test_a_recording_tuned_a_semitone_low_aligns_when_told():
+    """The score played a semitone low (a baroque-tuned violin): told so, the alignment finds
+    the notes where they sound and costs what the concert-pitch one does; the rotated chroma
+    reads the heard pitch class as the written one."""
+    score = _melody(40, 0.25, seed=1)
+    played = _perform(score, at=5.0, slower=1.4)
+    low = synthesize([replace(n, pitch=n.pitch - 1) for n in played], seed=0)
+    told = align_score(low, score, semitones=1)
+    concert = align_score(synthesize(played, seed=0), score)
+    errors = np.abs(np.array([n.onset for n in told.notes]) - [n.onset for n in played])
+    assert np.median(errors) < 0.03 and errors.max() < 0.1, errors
+    assert told.cost == pytest.approx(concert.cost, abs=0.05)
+    assert align_score(low, score).cost > told.cost + 0.1  # untold, the chroma disagree
+
+    features = audio_features(low)
+    moved = features.transposed(1)
+    np.testing.assert_array_equal(moved.chroma[:, :12], np.roll(features.chroma[:, :12], 1, 1))
+    np.testing.assert_array_equal(moved.chroma[:, 12], features.chroma[:, 12])
+    assert features.transposed(0) is features

@@ -608,3 +608,14 @@ def test_split_by_frames_holds_out_a_fifth_of_the_frames_and_never_leaks():
     with pytest.raises(DatasetError):
         split_by_frames(seqs, val_fraction=1.0)
 
+
+
+def test_a_baroque_tuned_recording_says_it_sounds_a_semitone_low(tmp_path):
+    root = _bach_copy(tmp_path)
+    info = (root / "info.csv").read_text()
+    (root / "info.csv").write_text(info.replace("bwv1001_mov1,0\n", "bwv1001_mov1,1\n"))
+    (ann,) = load_bach_violin(root)
+    assert ann.tuning_semitones == 1
+    (tmp_path / "plain").mkdir()
+    (plain,) = load_bach_violin(_bach_copy(tmp_path / "plain"))
+    assert plain.tuning_semitones == 0

@@ -29,3 +29,17 @@ def test_the_mjcf_strings_are_these_lowest_first():
 def test_one_frame_per_hop_at_thirty_frames_a_second():
     assert HOP * FPS == SAMPLE_RATE and FPS == 30.0
     assert num_frames(3 * 60 * SAMPLE_RATE) == 5_400
+
+
+def test_tuning_semitones_from_the_a():
+    import pytest
+
+    from violinist.models.errors import AudioError
+    from violinist.models.music import BAROQUE_A4_HZ, CONCERT_A4_HZ, tuning_semitones
+
+    assert tuning_semitones(CONCERT_A4_HZ) == 0 and tuning_semitones(BAROQUE_A4_HZ) == 1
+    assert tuning_semitones(392.0) == 2 and tuning_semitones(466.2) == -1
+    assert tuning_semitones(432.0) == 0  # less than half a semitone: read as concert pitch
+    for bad in (200.0, 600.0, float("nan")):
+        with pytest.raises(AudioError, match="A4 must be 300-500 Hz"):
+            tuning_semitones(bad)

@@ -446,3 +446,34 @@ def test_cached_posteriors_hear_only_their_movement(two_movements, tmp_path):
     assert {n.pitch for n in notes if n.offset > 0.7} == {76}
     assert all(n.offset <= 0.7 for n in notes if n.pitch == 69)
     assert cached_posteriors(second, tmp_path / "cache").note.shape == posts[1].note.shape
+
+
+def test_transposed_posteriors_move_every_pitch():
+    post = hand_posteriors(50, [(5, 30, 68), (10, 40, 21 + MODEL_PITCHES - 1)])
+    up = post.transposed(1)
+    notes = notes_from_posteriors(up).notes
+    assert [n.pitch for n in notes] == [69]  # the top bin's note moved off the model's range
+    assert np.array_equal(up.note[:, 1:], post.note[:, :-1]) and not up.note[:, 0].any()
+    down = post.transposed(-2)
+    assert np.array_equal(down.note[:, :-2], post.note[:, 2:]) and not down.onset[:, -2:].any()
+    assert post.transposed(0) is post
+
+
+def test_a_violin_tuned_to_415_is_transcribed_at_the_fingered_pitch(tmp_path, capsys):
+    """A line played at A4 = 415 Hz (each note a semitone low): ``transcribe --a4 415`` writes
+    the written notes, plain ``transcribe`` the heard ones."""
+    import soundfile as sf
+
+    from violinist.cli import main
+    from violinist.models.notes_io import read_notes
+    from violinist.sim.synth import synthesize
+
+    written = [Note(0.3 + 0.5 * i, 0.75 + 0.5 * i, p) for i, p in enumerate((62, 66, 69, 74))]
+    audio = synthesize([Note(n.onset, n.offset, n.pitch - 1) for n in written], seed=0)
+    wav = tmp_path / "baroque.wav"
+    sf.write(wav, audio, 44_100)
+    for a4, shift in (("415", 0), ("440", -1)):
+        out = tmp_path / f"notes{a4}.csv"
+        assert main(["transcribe", str(wav), "-o", str(out), "--a4", a4, "--no-progress"]) == 0
+        notes, _ = read_notes(out)
+        assert [n.pitch for n in notes] == [n.pitch + shift for n in written], a4

@@ -632,7 +632,8 @@ def evaluate_recordings(recordings: Sequence[Any], config: RunConfig,
             made: dict[str, SourceMotion] = {}
             info: dict[str, Any] = {"frames": T, "piece": recording.piece,
                                     "truth_style": style_key, "truth_seed": truth_seed,
-                                    "tuned_on": [r.name for r in others]}
+                                    "tuned_on": [r.name for r in others],
+                                    "tuning_semitones": recording.tuning_semitones}
 
             checkpoint, held_out = a2b_checkpoint_for(recording.piece, config)
             suffix = "" if held_out else NOT_HELD_OUT

@@ -255,12 +255,13 @@ def aligner(cache_dir: Path | None):
             score = bach_entry(recording.name, Path(recording.audio_path).parents[2]).score_path
         except DatasetError as exc:
             return None, {"left_out": str(exc)}
-        key = content_key("alignment", np.asarray(audio), score, repr(config))
+        semitones = recording.tuning_semitones
+        key = content_key("alignment", np.asarray(audio), score, repr(config), semitones)
         path = None if cache_dir is None else Path(cache_dir) / f"alignment-{key}.json"
         if path is not None and path.is_file():
             done = json.loads(path.read_text(encoding="utf-8"))
         else:
-            aligned = align_score_file(audio, score, config)
+            aligned = align_score_file(audio, score, config, semitones=semitones)
             done = {"score": score.name, "cost": aligned.cost, "mismatch": aligned.mismatch,
                     "repeats": aligned.repeats, "config": repr(config),
                     "notes": [[n.onset, n.offset, n.pitch, n.velocity, n.slur]

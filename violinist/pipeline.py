@@ -40,6 +40,7 @@ import numpy as np
 import violinist.assets
 from violinist.models.errors import ViolinistError
 from violinist.models.io import check_output_path
+from violinist.models.music import CONCERT_A4_HZ, tuning_semitones
 from violinist.models.skeleton import SkeletonSequence
 from violinist.sim.bowing_plan import OTHER_STOPS
 from violinist.sim.render import DEFAULT_CAMERA, DEFAULT_PRESET  # the renderer's defaults
@@ -102,11 +103,20 @@ class AnimateOptions:
     progress: bool = True
     jobs: int | None = None
     """Render worker processes (None: one per CPU core; 1: render in this process)."""
+    a4_hz: float = CONCERT_A4_HZ
+    """The A the recorded violin is tuned to (Hz): below 440 the transcription and the score
+    alignment read the recording :func:`~violinist.models.music.tuning_semitones` higher, at
+    the notes a player fingers (415: a semitone)."""
 
     def __post_init__(self) -> None:
         if self.motion not in MOTION_SOURCES:
             raise MotionError(f"unknown motion source {self.motion!r}: use one of "
                               f"{', '.join(MOTION_SOURCES)}")
+        tuning_semitones(self.a4_hz)  # a tuning out of range fails here, in one line
+
+    @property
+    def tuning_semitones(self) -> int:
+        return tuning_semitones(self.a4_hz)
 
 
 @dataclass
@@ -377,13 +387,14 @@ class Pipeline:
             from violinist.models.transcription import transcribe
 
             with _timed(timings, "transcribe"):
-                return list(transcribe(audio, progress=self.options.progress).notes), None
+                return list(transcribe(audio, progress=self.options.progress,
+                                       semitones=self.options.tuning_semitones).notes), None
         if score is None:
             raise MotionError("the score source needs a score (animate --score FILE)")
         from violinist.models.alignment import align_score_file
 
         with _timed(timings, "align"):
-            alignment = align_score_file(audio, score)
+            alignment = align_score_file(audio, score, semitones=self.options.tuning_semitones)
         return list(alignment.notes), alignment
 
     def _style(self) -> "PerformerStyle":

@@ -66,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of anything random (the default performer style draws "
                              "nothing)")
+    add_tuning_argument(parser)
     add_jobs_argument(parser)
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--timings", type=Path, default=None,
@@ -77,6 +78,31 @@ def add_jobs_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                         help="render with N worker processes (default: one per CPU core; "
                              "1 renders in this process)")
+
+
+def add_tuning_argument(parser: argparse.ArgumentParser) -> None:
+    """``--a4 HZ``: the A the recorded violin is tuned to."""
+    from violinist.models.music import CONCERT_A4_HZ
+
+    parser.add_argument("--a4", type=a4_hz, default=CONCERT_A4_HZ, metavar="HZ",
+                        help="the A the violin in the recording is tuned to (default 440; "
+                             "415 for baroque pitch: the notes are read a semitone higher, "
+                             "as the player fingers them)")
+
+
+def a4_hz(text: str) -> float:
+    """'415' -> 415.0 for ``--a4``; a clear message outside 300-500 Hz or for a non-number."""
+    from violinist.models.errors import AudioError
+    from violinist.models.music import tuning_semitones
+
+    try:
+        value = float(text)
+        tuning_semitones(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a frequency in Hz, got {text!r}") from None
+    except AudioError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def positive_int(text: str) -> int:
@@ -138,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         motion=motion, refine=not args.no_refine, compare=args.compare, camera=args.camera,
         width=width, height=height, preset=args.preset, shadows=not args.no_shadows,
         a2b_checkpoint=args.checkpoint, ddpg_checkpoint=args.policy, refiner=args.refiner,
-        seed=args.seed,
+        seed=args.seed, a4_hz=args.a4,
         progress=not args.no_progress, jobs=args.jobs)
     analysis = animate(args.audio, output=output, export=args.export,
                        keyframes=args.keyframes, notes=notes, score=args.score,

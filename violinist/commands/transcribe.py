@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from violinist.commands.animate import add_tuning_argument
+
 HELP = "violin recording -> its notes (onset, offset, pitch, velocity) as CSV, MIDI or JSON"
 
 
@@ -20,13 +22,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="NOTES",
                         help="notes file to write: .csv (onset,offset,pitch,velocity in "
                              "seconds), .mid / .midi or .json")
+    add_tuning_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     from violinist.models.features import load_audio
     from violinist.models.io import check_output_path
-    from violinist.models.music import SAMPLE_RATE
+    from violinist.models.music import SAMPLE_RATE, tuning_semitones
     from violinist.models.notes import clean_notes
     from violinist.models.notes_io import notes_format, write_notes
     from violinist.models.transcription import transcribe
@@ -34,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     notes_format(args.output)  # a wrong suffix fails now, not after the transcription
     check_output_path(args.output, None)  # and so does a folder that is missing or read-only
     audio = load_audio(args.audio)
-    transcription = transcribe(audio, SAMPLE_RATE, progress=not args.no_progress)
+    transcription = transcribe(audio, SAMPLE_RATE, progress=not args.no_progress,
+                               semitones=tuning_semitones(args.a4))
     notes, report = clean_notes(transcription.notes)
     write_notes(args.output, notes)
     print(f"wrote {len(notes)} notes ({len(audio) / SAMPLE_RATE:.1f} s of audio) to "
