@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from violinist.commands.animate import positive_int
+from violinist.commands.animate import add_tuning_argument, positive_int
 
 HELP = "animate a folder of recordings (or a CSV of them) as Ray tasks; resumable"
 
@@ -43,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", type=Path, default=None, help="A2B checkpoint")
     parser.add_argument("--policy", type=Path, default=None, help="DDPG policy checkpoint")
     parser.add_argument("--seed", type=int, default=0)
+    add_tuning_argument(parser)
     parser.add_argument("--address", default=None,
                         help="join this Ray cluster ('auto', HOST:6379, ray://HOST:10001); "
                              "default: start a local one")
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera, width=width, height=height, preset=args.preset,
         shadows=not args.no_shadows,
         a2b_checkpoint=args.checkpoint, ddpg_checkpoint=args.policy, seed=args.seed,
-        progress=False, jobs=args.cpus_per_task)
+        a4_hz=args.a4, progress=False, jobs=args.cpus_per_task)
     outputs = BatchOutputs(exports=tuple(dict.fromkeys(args.export)), video=args.video,
                            keyframes=not args.no_keyframes)
     jobs = find_jobs(args.input, options=options, outputs=outputs, exclude=args.out_dir)
