@@ -103,3 +103,21 @@ def test_an_unreadable_score_is_left_out_with_its_reason(tmp_path):
     skipped.clear()
     assert unseen_rows([good], variants=VARIANTS[:1], max_seconds=1e-4, skipped=skipped) == {}
     assert skipped == ["tiny.musicxml: no note starts in the first 0.0001 s"]
+
+
+def test_a_whole_work_and_a_second_file_of_one_piece_are_not_played_again(tmp_path):
+    """The full dataset's layout: a whole work's score beside its movements', and a
+    movement's score under another stem (as info.csv's ``score_filename`` names it)."""
+    from types import SimpleNamespace
+
+    from violinist.unseen_scores import score_piece
+
+    scores = tmp_path / "scores" / "bwv9001"
+    scores.mkdir(parents=True)
+    for name in ("bwv9001.mxl", "bwv9001_mov1.mxl", "bwv9001_mov2_10.mxl", "bwv9001_mov2.mxl",
+                 "bwv9001_mov3_00.mxl", "sonata.mxl"):
+        (scores / name).write_text("")
+    found = unseen_scores(tmp_path, [SimpleNamespace(piece="bwv9001_mov1")])
+    assert [p.name for p in found] == ["bwv9001_mov2.mxl", "bwv9001_mov3_00.mxl", "sonata.mxl"]
+    assert score_piece("x/BWV9001_mov2_10.mxl") == "bwv9001_mov2"
+    assert score_piece("bwv9001.mxl") is None and score_piece("sonata.mxl") == "sonata"

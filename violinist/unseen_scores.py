@@ -18,6 +18,7 @@ slurs (as a transcription gives notes) in the default style and in random styles
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -54,16 +55,43 @@ VARIANTS: tuple[Variant, ...] = (
 )
 
 
+WHOLE_WORK_SCORE = re.compile(r"bwv\d+", re.IGNORECASE)
+"""The stem of a whole work's score (``bwv1001.mxl``): the dataset gives each of its movements
+its own file too, so it is left out."""
+MOVEMENT_SCORE = re.compile(r"(bwv\d+_mov\d+)", re.IGNORECASE)
+"""The piece a movement's score is of, at the start of its stem (``bwv1002_mov7_10`` is
+``bwv1002_mov7``, as info.csv's ``score_filename`` names it)."""
+
+
+def score_piece(path: str | Path) -> str | None:
+    """The piece a score file is of: ``bwvNNNN_movM`` from its stem (lower case), None for a
+    whole work's score, else its stem."""
+    stem = Path(path).stem
+    if WHOLE_WORK_SCORE.fullmatch(stem):
+        return None
+    movement = MOVEMENT_SCORE.match(stem)
+    return movement.group(1).lower() if movement else stem
+
+
 def unseen_scores(folder: str | Path, recordings: Sequence[Any]) -> list[Path]:
     """The MusicXML scores (:data:`violinist.models.scores.SCORE_SUFFIXES`) under
-    ``folder/scores`` whose piece (the file's stem, e.g. ``bwv1004_mov1``) is no recording's
-    ``piece``, sorted by path."""
+    ``folder/scores`` whose piece (:func:`score_piece`, e.g. ``bwv1004_mov1``) is no
+    recording's ``piece``, one a piece (the file named as the piece first, else the first by
+    path), sorted by path. Whole works' scores are left out: they hold their movements."""
     from violinist.models.scores import SCORE_SUFFIXES
 
     pieces = {r.piece for r in recordings}
     root = Path(folder) / "scores"
-    return sorted(p for p in root.rglob("*") if p.suffix.lower() in SCORE_SUFFIXES
-                  and p.is_file() and p.stem not in pieces)
+    chosen: dict[str, Path] = {}
+    for path in sorted(p for p in root.rglob("*")
+                       if p.suffix.lower() in SCORE_SUFFIXES and p.is_file()):
+        piece = score_piece(path)
+        if piece is None or piece in pieces:
+            continue
+        if piece not in chosen or (path.stem.lower() == piece
+                                   and chosen[piece].stem.lower() != piece):
+            chosen[piece] = path
+    return sorted(chosen.values())
 
 
 def variant_style(variant: Variant, seed: int = 0):
