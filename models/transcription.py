@@ -91,7 +91,8 @@ class TranscriptionConfig:
     :data:`violinist.models.transcription_tuning.GRID` on all three shared recordings of the
     Bach Violin Dataset (``python -m violinist.models.transcription_tuning``, with the plan
     rules below off); those of the plan rules (``chord_snap_s``, ``roll_snap_s``,
-    ``legato_gap_s``, ``reattack_dip``) the best of :data:`violinist.notes_sources.PLAN_GRID` on top of them, on
+    ``legato_gap_s``, ``reattack_dip``, ``restrike_hold_s``) the best of
+    :data:`violinist.notes_sources.PLAN_GRID` on top of them, on
     all three, by what the bowing plan makes of the notes; ``min_amplitude`` is set from noise.
     """
 
@@ -141,6 +142,11 @@ class TranscriptionConfig:
     legato_gap_s: float = 1.0
     """A note ending at most this long before the next onset is held up to it (a violin legato
     rarely stops; the posterior often fades early). 0: off."""
+    restrike_hold_s: float = 0.3
+    """A note still sounding at least this long after a higher note starts is struck again with
+    it (:func:`restrike_held`): a lower voice heard through a moving upper one is bowed with it
+    as a double stop from the upper note's onset, as the score's re-struck lower notes are (the
+    model seldom hears a repeated lower note's new onset under the upper one). 0: off."""
 
     def __post_init__(self) -> None:
         for name in ("onset_threshold", "frame_threshold", "frame_note_threshold",
@@ -152,7 +158,7 @@ class TranscriptionConfig:
             if not 0.0 <= value <= 1.0:
                 raise AudioError(f"transcription {name} must lie in [0, 1], got {value}")
         for name in ("min_note_s", "merge_gap_s", "spurious_max_s", "chord_tolerance_s",
-                     "chord_snap_s", "roll_snap_s", "legato_gap_s"):
+                     "chord_snap_s", "roll_snap_s", "legato_gap_s", "restrike_hold_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise AudioError(f"transcription {name} must be a number >= 0, got {value}")
@@ -254,6 +260,8 @@ class PostprocessCounts:
     """Onsets of a rolled chord's upper notes moved to its first onset (``roll_snap_s``)."""
     extended: int = 0
     """Offsets held up to the next onset (``legato_gap_s``)."""
+    restruck: int = 0
+    """Held lower notes struck again with a higher note's onset (``restrike_hold_s``)."""
 
     def summary(self) -> str:
         """One line: ``"3 folded, 0 dropped, 12 merged, 4 removed, 9 too short, 1 weak, ..."``."""
@@ -685,11 +693,38 @@ def extend_legato(events: Sequence[NoteEvent], max_gap_s: float
     return out, extended
 
 
+def restrike_held(events: Sequence[NoteEvent], hold_s: float, chord_tolerance_s: float
+                  ) -> tuple[list[NoteEvent], int]:
+    """Split each note at every onset of a higher note that starts more than
+    ``chord_tolerance_s`` after it while it still sounds more than ``hold_s`` after that onset
+    -> (events, restruck). The pieces are contiguous (what sounds when is unchanged; a piece
+    keeps the note's amplitude, with no attack of its own), so the bowing plan, which sounds
+    notes together only from a shared onset, plays the held note beside the upper one."""
+    events = _sorted(events)
+    top: dict[float, int] = {}
+    for e in events:
+        top[e.onset] = max(top.get(e.onset, e.pitch), e.pitch)
+    onsets = np.array(sorted(top))
+    highest = np.array([top[t] for t in onsets])
+    out, restruck = [], 0
+    for e in events:
+        lo = np.searchsorted(onsets, e.onset + chord_tolerance_s, side="right")
+        hi = np.searchsorted(onsets, e.offset - hold_s, side="left")
+        cuts = [float(t) for t, p in zip(onsets[lo:hi], highest[lo:hi]) if p > e.pitch]
+        for t in cuts:
+            out.append(replace(e, offset=t))
+            e = replace(e, onset=t, attack=0.0)
+        restruck += len(cuts)
+        out.append(e)
+    return _sorted(out), restruck
+
+
 def postprocess(events: Sequence[NoteEvent], config: TranscriptionConfig = TranscriptionConfig()
                 ) -> tuple[list[NoteEvent], PostprocessCounts]:
     """The violin rules in order: range, fragments, spurious short notes, minimum length,
     noise gate, (when set) chord onsets snapped together, (when set) rolled chords started
-    together, playable chords, (when set) legato gaps closed -> (events, counts)."""
+    together, playable chords, (when set) legato gaps closed, (when set) held notes struck again
+    with the upper voice -> (events, counts)."""
     events, folded, dropped_range = fold_into_range(events, config.out_of_range)
     events, merged = merge_fragments(events, config.merge_gap_s, config.reattack_threshold,
                                      config.reattack_dip)
@@ -704,10 +739,13 @@ def postprocess(events: Sequence[NoteEvent], config: TranscriptionConfig = Trans
     events, dropped_chord, truncated = limit_polyphony(events, config.chord_tolerance_s)
     if config.legato_gap_s > 0:
         events, extended = extend_legato(events, config.legato_gap_s)
+    restruck = 0
+    if config.restrike_hold_s > 0:
+        events, restruck = restrike_held(events, config.restrike_hold_s, config.chord_tolerance_s)
     return events, PostprocessCounts(folded=folded, dropped=dropped_range + dropped_chord,
                                      merged=merged, removed=removed, too_short=too_short,
                                      weak=weak, truncated=truncated, snapped=snapped,
-                                     rolled=rolled, extended=extended)
+                                     rolled=rolled, extended=extended, restruck=restruck)
 
 
 def velocity_from_amplitude(amplitude: float) -> int:

@@ -35,7 +35,8 @@ from violinist.models.transcription import (FRAME_RATE, Posteriors, Transcriptio
 DEFAULT_CACHE = Path(".cache") / "transcription"
 """Where the posteriors of the shared recordings are cached (ignored by git)."""
 
-PLAN_RULES_OFF = {"chord_snap_s": 0.0, "roll_snap_s": 0.0, "legato_gap_s": 0.0, "reattack_dip": 0.0}
+PLAN_RULES_OFF = {"chord_snap_s": 0.0, "roll_snap_s": 0.0, "legato_gap_s": 0.0, "reattack_dip": 0.0,
+                  "restrike_hold_s": 0.0}
 """The rules tuned on the bowing plan (``violinist.notes_sources.PLAN_GRID``), off: this stage
 tunes the decoding without them."""
 

@@ -18,8 +18,8 @@ from violinist.models.transcription import (FRAME_RATE, HOP_FRAMES, LOWEST_MODEL
                                             extend_legato, fold_into_range, limit_polyphony,
                                             merge_fragments, model_path, notes_from_posteriors,
                                             num_windows, playable, posteriors, postprocess,
-                                            remove_spurious, roll_chords, snap_chords,
-                                            transcribe)
+                                            remove_spurious, restrike_held, roll_chords,
+                                            snap_chords, transcribe)
 
 SYNTH_NOTES = [Note(0.2, 0.6, 62, 90), Note(0.7, 1.1, 69, 90), Note(1.2, 1.6, 76, 90),
                Note(1.7, 2.3, 83, 90)]
@@ -317,6 +317,30 @@ def test_legato_gaps_up_to_the_limit_are_closed():
     assert extend_legato(events, 0.0)[1] == 0
 
 
+def test_a_held_lower_note_is_struck_again_with_the_upper_voice():
+    events = [event(0.0, 2.0, 59),  # a held B3 under three upper notes
+              event(0.0, 0.6, 69), event(0.6, 1.2, 67), event(1.2, 1.8, 65),
+              event(0.03, 0.5, 55)]  # starts with the chord: not cut at its own onset
+    out, restruck = restrike_held(events, 0.3, 0.05)
+    held = [(e.onset, e.offset, e.attack) for e in out if e.pitch == 59]
+    # cut at 0.6 and 1.2 (0.8 s still to sound after 1.2 > 0.3; not at 1.8: 0.2 s left)
+    assert held == [(0.0, 0.6, 0.9), (0.6, 1.2, 0.0), (1.2, 2.0, 0.0)]
+    assert restruck == 2 and [e for e in out if e.pitch != 59] == _sorted_events(events[1:])
+    # what sounds when is unchanged
+    assert sum(e.offset - e.onset for e in out) == pytest.approx(
+        sum(e.offset - e.onset for e in events))
+    assert restrike_held(events, 1.0, 0.05)[1] == 1  # at 0.6 only: 1.4 s to sound, 0.8 at 1.2
+    assert restrike_held(events, 1.5, 0.05)[1] == 0
+    assert restrike_held([event(0.0, 2.0, 70), event(0.6, 1.2, 62)], 0.3, 0.05)[1] == 0  # below
+    counts = postprocess(events, TranscriptionConfig(restrike_hold_s=0.3, legato_gap_s=0.0))[1]
+    assert counts.restruck == 2 and counts.summary().endswith("2 restruck")
+    assert postprocess(events, TranscriptionConfig(restrike_hold_s=0.0))[1].restruck == 0
+
+
+def _sorted_events(events):
+    return sorted(events, key=lambda e: (e.onset, e.pitch))
+
+
 def test_postprocess_snaps_and_holds_when_set():
     events = [event(0.0, 0.5, 74), event(0.04, 0.5, 67), event(0.7, 1.2, 76)]
     plain, counts = postprocess(events, TranscriptionConfig(chord_snap_s=0.0, legato_gap_s=0.0))
@@ -325,7 +349,8 @@ def test_postprocess_snaps_and_holds_when_set():
     out, counts = postprocess(events, TranscriptionConfig(chord_snap_s=0.05, legato_gap_s=0.3))
     assert (counts.snapped, counts.extended) == (1, 2)
     assert postprocess(events)[1] == postprocess(events, TranscriptionConfig(
-        chord_snap_s=0.08, roll_snap_s=0.12, legato_gap_s=1.0))[1]  # the shipped config too
+        chord_snap_s=0.08, roll_snap_s=0.12, legato_gap_s=1.0,
+        restrike_hold_s=0.3))[1]  # the shipped config too
     assert [(e.onset, e.offset) for e in out] == [(0.0, 0.7), (0.0, 0.7), (0.7, 1.2)]
     assert "1 snapped, 0 rolled, 2 extended" in counts.summary()
 

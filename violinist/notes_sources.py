@@ -20,6 +20,7 @@ PLAN_GRID: dict[str, tuple[float, ...]] = {
     "roll_snap_s": (0.0, 0.12),
     "legato_gap_s": (0.0, 0.15, 0.3, 0.6, 1.0),
     "reattack_dip": (0.0, 0.5),
+    "restrike_hold_s": (0.0, 0.2, 0.3, 0.5),
 }
 """The transcription rules tuned second, on what the bowing plan makes of the notes (they
 change frames and chords, which onset and note F1 do not see): every combination, on top of
