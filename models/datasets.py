@@ -31,8 +31,8 @@ from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
-from violinist.models.errors import DatasetError, SkeletonError
-from violinist.models.features import FEATURE_DIM, load_audio
+from violinist.models.errors import AudioError, DatasetError, SkeletonError
+from violinist.models.features import FEATURE_DIM, SAMPLE_RATE, load_audio
 from violinist.models.io import atomic_path
 from violinist.models.music import BAROQUE_A4_HZ, CONCERT_A4_HZ, tuning_semitones
 from violinist.models.notes import CleanReport, Note, clean_notes
@@ -397,10 +397,9 @@ class BachRecording:
 
 
 MOVEMENT_LEAD_S = 1.0
-"""Audio kept before a movement's listed start (s). info.csv gives starts to the second, and
-the notes of a movement whose file starts 1 s before its first note lie on the audio's onsets
-when counted from the file's start; a file holding several movements gives each its own
-stretch, from this long before its start (or the file's start) to its end."""
+"""Audio kept before a movement's listed start (s): info.csv gives starts to the second (the
+shared files of one movement each begin 1 s before theirs), and a movement's first note needs
+its attack heard whole."""
 
 
 def movement_offset(start: float) -> float:
@@ -413,9 +412,6 @@ def movement_audio(path: str | os.PathLike, start: float, end: float = math.inf)
     """The samples (n,) (mono float32, 44.1 kHz) of the movement listed from ``start`` to
     ``end`` s in the audio file ``path``: from :func:`movement_offset` to ``end`` (or the file's
     end). AudioError (one line) when the file does not decode or the stretch holds nothing."""
-    from violinist.models.errors import AudioError
-    from violinist.models.features import SAMPLE_RATE
-
     audio = load_audio(path)
     first = int(round(movement_offset(start) * SAMPLE_RATE))
     last = len(audio) if not math.isfinite(end) else min(len(audio), int(round(end * SAMPLE_RATE)))
