@@ -31,7 +31,9 @@ chord). The rolled-chord snap takes only notes entering above notes that still s
 may reach a little further, but not to the gap of a fast run across the strings, whose notes
 ring on (0.13 s in the Double's semiquavers: a reach of 0.16 s, once in this grid, joined
 them when tuned on the other two recordings and lost the Double 6 % of its string
-agreement)."""
+agreement). The re-strike holds start at 0.2 s: at 0.1 s the notes of a fast run ringing on
+under the next are struck again too, and the Double's string agreement fell from 0.913 to
+0.782 (measured on the shipped decoding)."""
 
 
 def scored_plan(notes: Sequence[Any], frames: int):
