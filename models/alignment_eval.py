@@ -94,7 +94,7 @@ class BachEntry:
     played_repeats: tuple[bool, ...] | None
     end: float = math.inf
     """The movement's end in the audio file (s; inf: the file's end)."""
-    semitones: int = 0
+    tuning_semitones: int = 0
     """How far below its score the recording sounds (1: baroque tuning, A4 = 415 Hz)."""
 
 
@@ -121,7 +121,7 @@ def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> Bach
         alignment_path=root / "alignments" / row["collection"] / f"{name}.csv",
         start=parse_clock(row["start"]), played_repeats=played,
         end=parse_clock(row["end"]) if row.get("end") else math.inf,
-        semitones=info_tuning_semitones(row))
+        tuning_semitones=info_tuning_semitones(row))
     for path in (entry.audio_path, entry.score_path, entry.notes_path, entry.alignment_path):
         if not path.is_file():
             raise DatasetError(f"{name!r}: {path} is missing")
@@ -208,7 +208,8 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     in_quarters = load_score_versions(score_path, tempo_bpm=60.0)
     started = time.perf_counter()
     features = audio_features(audio)
-    result = align_score(audio, versions, config, features=features, semitones=entry.semitones)
+    result = align_score(audio, versions, config, features=features,
+                         semitones=entry.tuning_semitones)
     align_s = time.perf_counter() - started
     notes_table = _table(entry.notes_path, ("onset", "pitch"))
     times = (_table(entry.alignment_path, ("start",))[:, 0]
@@ -218,7 +219,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     quarters = in_quarters[result.repeats]
     errors, rows = matched_onset_errors(result.notes, quarters, notes_table[:, 0],
                                         notes_table[:, 1], times)
-    transcribed = transcribe(audio, semitones=entry.semitones).notes
+    transcribed = transcribe(audio, semitones=entry.tuning_semitones).notes
     aligned_onsets = times[rows] + errors
     to_transcription = onset_distances_ms(aligned_onsets, notes_table[rows, 1], transcribed)
     reference_to_transcription = onset_distances_ms(times[rows], notes_table[rows, 1],

@@ -79,12 +79,12 @@ def cached_posteriors(recording: BachRecording, cache_dir: str | os.PathLike = D
     path = cache_dir / f"{recording.name}.{recording.audio_offset:.3f}-{recording.end:.3f}.npz"
     if path.is_file():
         with np.load(path) as data:
-            return Posteriors(note=data["note"], onset=data["onset"]).transposed(
-                recording.tuning_semitones)
-    post = posteriors(recording.audio(), keep_contour=False, threads=threads)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        np.savez(tmp, note=post.note, onset=post.onset)
+            post = Posteriors(note=data["note"], onset=data["onset"])
+    else:
+        post = posteriors(recording.audio(), keep_contour=False, threads=threads)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            np.savez(tmp, note=post.note, onset=post.onset)
     return post.transposed(recording.tuning_semitones)
 
 
