@@ -70,6 +70,11 @@ class AlignmentEvaluation:
     (:func:`onset_distances_ms`)."""
     reference_to_transcription_ms: float
     """The same for the real alignment's onsets of those rows."""
+    reference_lag_low_ms: float
+    reference_lag_high_ms: float
+    """The lowest and highest median lag (ms) of the transcription's onsets behind the real
+    alignment's, over :data:`DRIFT_WINDOW_S` windows (:func:`lag_drift_ms`; every row of the
+    alignment with a transcribed onset of its pitch within :data:`DRIFT_MATCH_S`)."""
     cost: float
     mismatch: bool
     align_s: float
@@ -168,23 +173,61 @@ TRANSCRIPTION_SEARCH_S = 1.0
 :func:`onset_distances_ms` (a note the transcriber missed says nothing about timing)."""
 
 
-def onset_distances_ms(onsets_s: np.ndarray, pitches: np.ndarray, transcribed: Sequence[Note],
-                       search_s: float = TRANSCRIPTION_SEARCH_S) -> np.ndarray:
-    """For each onset (N,) s with its MIDI pitch (N,): the distance (ms) to the nearest
-    transcribed onset of the same pitch, for those with one within ``search_s`` -> (M,) ms."""
+def onset_lags_ms(onsets_s: np.ndarray, pitches: np.ndarray, transcribed: Sequence[Note],
+                  search_s: float = TRANSCRIPTION_SEARCH_S) -> tuple[np.ndarray, np.ndarray]:
+    """For each onset (N,) s with its MIDI pitch (N,): the nearest transcribed onset of the
+    same pitch minus it (ms, > 0 when the transcription hears it later), for those with one
+    within ``search_s`` -> (their indices (M,), lags (M,) ms)."""
     by_pitch: dict[int, list[float]] = {}
     for note in transcribed:
         by_pitch.setdefault(int(note.pitch), []).append(float(note.onset))
     sorted_onsets = {p: np.sort(np.asarray(v, dtype=np.float64)) for p, v in by_pitch.items()}
-    out = []
-    for onset, pitch in zip(np.asarray(onsets_s, dtype=np.float64), np.asarray(pitches)):
+    rows, lags = [], []
+    for k, (onset, pitch) in enumerate(zip(np.asarray(onsets_s, dtype=np.float64),
+                                           np.asarray(pitches))):
         candidates = sorted_onsets.get(int(round(pitch)))
         if candidates is None:
             continue
-        distance = float(np.min(np.abs(candidates - onset)))
-        if distance <= search_s:
-            out.append(distance * 1000.0)
-    return np.asarray(out, dtype=np.float64)
+        lag = candidates[int(np.argmin(np.abs(candidates - onset)))] - onset
+        if abs(lag) <= search_s:
+            rows.append(k)
+            lags.append(lag * 1000.0)
+    return np.asarray(rows, dtype=np.int64), np.asarray(lags, dtype=np.float64)
+
+
+def onset_distances_ms(onsets_s: np.ndarray, pitches: np.ndarray, transcribed: Sequence[Note],
+                       search_s: float = TRANSCRIPTION_SEARCH_S) -> np.ndarray:
+    """For each onset (N,) s with its MIDI pitch (N,): the distance (ms) to the nearest
+    transcribed onset of the same pitch, for those with one within ``search_s`` -> (M,) ms."""
+    return np.abs(onset_lags_ms(onsets_s, pitches, transcribed, search_s)[1])
+
+
+DRIFT_WINDOW_S = 15.0
+"""The stretch (s) over which :func:`lag_drift_ms` takes one median lag."""
+DRIFT_MIN_ONSETS = 8
+"""Fewest matched onsets a window of :func:`lag_drift_ms` needs to count."""
+DRIFT_MATCH_S = 0.2
+"""How far (s) :func:`lag_drift_ms` looks for the transcription's onset of a note: a lag is
+a small shift, not a missed note."""
+
+
+def lag_drift_ms(onsets_s: np.ndarray, lags_ms: np.ndarray, window_s: float = DRIFT_WINDOW_S,
+                 min_onsets: int = DRIFT_MIN_ONSETS) -> tuple[float, float]:
+    """The median lag (ms) of each ``window_s`` stretch of the onsets (M,) s with at least
+    ``min_onsets`` lags (M,) ms -> (lowest, highest) of those medians (nan when none counts).
+    A transcriber's latency is one constant of its model; lags that wander from window to
+    window are the other timing's drift."""
+    onsets_s, lags_ms = np.asarray(onsets_s, dtype=np.float64), np.asarray(lags_ms, np.float64)
+    medians = []
+    if onsets_s.size:
+        windows = np.floor(onsets_s / window_s).astype(np.int64)
+        for w in np.unique(windows):
+            inside = lags_ms[windows == w]
+            if inside.size >= min_onsets:
+                medians.append(float(np.median(inside)))
+    if not medians:
+        return float("nan"), float("nan")
+    return min(medians), max(medians)
 
 
 def _linear(notes: Sequence[Note], sounding: np.ndarray) -> list[Note]:
@@ -224,6 +267,8 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
     to_transcription = onset_distances_ms(aligned_onsets, notes_table[rows, 1], transcribed)
     reference_to_transcription = onset_distances_ms(times[rows], notes_table[rows, 1],
                                                     transcribed)
+    lagged, lags = onset_lags_ms(times, notes_table[:, 1], transcribed, DRIFT_MATCH_S)
+    drift_low, drift_high = lag_drift_ms(times[lagged], lags)
     sounding = features.chroma[:, 12] < 0.5
     control, _ = matched_onset_errors(_linear(versions[result.repeats], sounding), quarters,
                                       notes_table[:, 0], notes_table[:, 1], times)
@@ -240,6 +285,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
         linear_p90_ms=float(np.percentile(control_ms, 90)) if control_ms.size else nan,
         aligned_to_transcription_ms=_median(to_transcription),
         reference_to_transcription_ms=_median(reference_to_transcription),
+        reference_lag_low_ms=drift_low, reference_lag_high_ms=drift_high,
         cost=result.cost, mismatch=result.mismatch, align_s=align_s,
         audio_s=audio.size / SAMPLE_RATE)
 
@@ -275,7 +321,10 @@ TABLE_COLUMNS = (("median (ms)", "median_ms"), ("90th percentile (ms)", "p90_ms"
                  ("linear stretch, median (ms)", "linear_median_ms"),
                  ("aligned to transcription, median (ms)", "aligned_to_transcription_ms"),
                  ("real alignment to transcription, median (ms)",
-                  "reference_to_transcription_ms"))
+                  "reference_to_transcription_ms"),
+                 (f"transcription behind the real alignment, lowest {DRIFT_WINDOW_S:.0f}-s "
+                  "median (ms)", "reference_lag_low_ms"),
+                 ("the same, highest (ms)", "reference_lag_high_ms"))
 
 
 def format_table(results: dict[str, AlignmentEvaluation]) -> str:

@@ -411,14 +411,40 @@ def movement_offset(start: float) -> float:
 def movement_audio(path: str | os.PathLike, start: float, end: float = math.inf) -> np.ndarray:
     """The samples (n,) (mono float32, 44.1 kHz) of the movement listed from ``start`` to
     ``end`` s in the audio file ``path``: from :func:`movement_offset` to ``end`` (or the file's
-    end). AudioError (one line) when the file does not decode or the stretch holds nothing."""
-    audio = load_audio(path)
+    end), a copy of the file's samples there. The movements of one file share one decoding
+    (:func:`_decoded_file`). AudioError (one line) when the file does not decode or the stretch
+    holds nothing."""
+    audio = _decoded_file(path)
     first = int(round(movement_offset(start) * SAMPLE_RATE))
     last = len(audio) if not math.isfinite(end) else min(len(audio), int(round(end * SAMPLE_RATE)))
     if last <= first:
         raise AudioError(f"{path}: the movement from {start:g} s to {end:g} s lies past the "
                          f"audio's end ({len(audio) / SAMPLE_RATE:.1f} s)")
-    return audio[first:last]
+    return audio[first:last].copy()
+
+
+_LAST_DECODED: list[tuple[tuple[str, int, int], np.ndarray]] = []
+"""The audio file :func:`_decoded_file` decoded last: ((resolved path, size, mtime ns), its
+samples, read-only)."""
+
+
+def _decoded_file(path: str | os.PathLike) -> np.ndarray:
+    """``load_audio(path)``, read-only; a file decoded last and unchanged since (same size and
+    modification time) is not decoded again. A file of several movements (the full dataset's
+    ``emil-telmanyi_bwv1001.mp3`` holds a whole sonata, 18 min) is then decoded once for all of
+    them, not once a movement."""
+    try:
+        stat = Path(path).stat()
+        key = (str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
+    except OSError:
+        return load_audio(path)  # load_audio says what is wrong with it, in one line
+    if _LAST_DECODED and _LAST_DECODED[0][0] == key:
+        return _LAST_DECODED[0][1]
+    _LAST_DECODED.clear()  # the previous file's samples go before the next is decoded
+    audio = load_audio(path)
+    audio.setflags(write=False)
+    _LAST_DECODED.append((key, audio))
+    return audio
 
 
 def info_tuning_semitones(row: Mapping[str, str]) -> int:

@@ -239,6 +239,26 @@ def test_onset_distances_take_the_nearest_transcribed_onset_of_the_same_pitch():
     assert onset_distances_ms(onsets, pitches, []).size == 0
 
 
+def test_onset_lags_are_signed_and_say_which_onsets_they_belong_to():
+    from violinist.models.alignment_eval import onset_lags_ms
+
+    transcribed = [Note(1.00, 1.5, 69), Note(2.05, 2.5, 69)]
+    rows, lags = onset_lags_ms(np.array([1.01, 2.0, 3.5]), np.array([69, 69, 62]), transcribed)
+    np.testing.assert_array_equal(rows, [0, 1])
+    np.testing.assert_allclose(lags, [-10.0, 50.0])  # heard 10 ms early, 50 ms late
+
+
+def test_lag_drift_is_the_range_of_the_windows_medians():
+    from violinist.models.alignment_eval import lag_drift_ms
+
+    # 0-15 s: lags around +30 ms; 15-30 s: around -20 ms; 30-45 s: too few onsets to count.
+    onsets = np.concatenate([np.linspace(0, 14, 9), np.linspace(15, 29, 9), [31.0, 32.0]])
+    lags = np.concatenate([30.0 + np.arange(-4, 5), -20.0 + np.arange(-4, 5), [500.0, 500.0]])
+    assert lag_drift_ms(onsets, lags) == (-20.0, 30.0)
+    assert np.isnan(lag_drift_ms(onsets[-2:], lags[-2:])).all()
+    assert np.isnan(lag_drift_ms(np.zeros(0), np.zeros(0))).all()
+
+
 def test_alignment_table_command_says_a_missing_dataset_in_one_line(tmp_path, capsys):
     from violinist.models.alignment_eval import main
 

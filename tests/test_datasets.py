@@ -306,6 +306,29 @@ def test_a_file_of_two_movements_gives_each_its_own_audio_and_clock(two_movement
     assert [(n.onset, n.pitch) for n in first.notes] == [(0.5, 69), (1.5, 71)]
 
 
+def test_the_movements_of_one_file_share_one_decoding(two_movements, monkeypatch):
+    import violinist.models.datasets as datasets
+    from violinist.models.features import load_audio
+
+    root, samples = two_movements
+    decoded = []
+
+    def counting(path, **kwargs):
+        decoded.append(Path(path).name)
+        return load_audio(path, **kwargs)
+
+    monkeypatch.setattr(datasets, "load_audio", counting)
+    first, second = load_bach_violin(root)
+    audio = [first.audio(), second.audio(), first.audio()]
+    assert decoded == ["cat.wav"]
+    np.testing.assert_array_equal(audio[2], samples[:4 * SR])
+    audio[2][:] = 0.0  # each movement's samples are its own copy
+    np.testing.assert_array_equal(first.audio(), samples[:4 * SR])
+    # a changed file is decoded again
+    sf.write(root / "audio/cat/cat.wav", samples[:8 * SR], SR)
+    assert len(first.audio()) == 4 * SR and decoded == ["cat.wav", "cat.wav"]
+
+
 def test_a_movement_past_the_audio_s_end_is_one_line(two_movements):
     from violinist.models.errors import AudioError
 
