@@ -93,13 +93,19 @@ class Reach:
     ``max_steps`` more iterations when its regular ones leave it short: each site of ``sites``
     within ``tol_m`` of its target in the frames its (T,) bool mask marks, and no pair of the
     track's :class:`Clearance` more than ``depth_m`` nearer than its threshold. In those
-    iterations the marked sites weigh ``boost`` times their weight."""
+    iterations the marked sites weigh ``boost`` times their weight. With ``restart`` (and a
+    track's ``base``), a frame that they still leave more than ``depth_m`` inside its
+    clearance is solved again the same way from ``base``'s pose of that frame, and keeps
+    whichever of the two solutions is less deep: a track warm-started from the previous frame
+    can stay caught where a sudden move (a shift of the hand over half the string) left a
+    phalanx inside the violin, and the next frames start from there."""
 
     sites: Mapping[str, np.ndarray]
     tol_m: float = 0.002
     depth_m: float = 0.003
     max_steps: int = 16
     boost: float = 1.0
+    restart: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tol_m) and self.tol_m > 0):
@@ -256,12 +262,17 @@ class _Problem:
             mujoco.mj_jacSite(model, data, jacs[k], None, sid)
         return jacs[:, :, self.dadr].reshape(-1, len(self.dadr))
 
+    def deeper_than(self, depth_m: float) -> bool:
+        """True when the last measured pose left a clearance pair more than ``depth_m`` below
+        its threshold."""
+        return self.clearance is not None and self.clearance.deepest_m > depth_m
+
     def short_of(self, data: mujoco.MjData, targets: np.ndarray, must: np.ndarray,
                  reach: Reach) -> bool:
         """True when ``data``'s pose (kinematics run) leaves a site that ``must`` (S,) bool
         reach farther than ``reach.tol_m`` from its target (S, 3), or a clearance pair more
         than ``reach.depth_m`` below its threshold."""
-        if self.clearance is not None and self.clearance.deepest_m > reach.depth_m:
+        if self.deeper_than(reach.depth_m):
             return True
         if not must.any():
             return False
@@ -392,19 +403,34 @@ def track_sites(model: mujoco.MjModel, targets: Mapping[str, np.ndarray],
             data.qpos[fixed] = base[t, fixed]
         if row_weights is not None:
             problem.row_weight = row_weights[t]
-        problem.step(data, goal[t], damping, first_frame_steps if t == 0 else steps_per_frame,
-                     tol)
-        if reach is not None and problem.short_of(data, goal[t], must_reach[t], reach):
-            weight = problem.row_weight
-            problem.row_weight = weight * np.repeat(
-                np.where(must_reach[t], math.sqrt(reach.boost), 1.0), 3)
-            for _ in range(reach.max_steps):
-                problem.step(data, goal[t], damping, 1, 0.0)
-                if not problem.short_of(data, goal[t], must_reach[t], reach):
-                    break
-            problem.row_weight = weight
+        steps = first_frame_steps if t == 0 else steps_per_frame
+        problem.step(data, goal[t], damping, steps, tol)
+        if reach is not None:
+            _reach_frame(problem, data, goal[t], must_reach[t], reach, damping)
+            if reach.restart and base is not None and problem.deeper_than(reach.depth_m):
+                caught, caught_depth = data.qpos.copy(), problem.clearance.deepest_m
+                data.qpos[:] = base[t]
+                problem.step(data, goal[t], damping, steps, tol)
+                _reach_frame(problem, data, goal[t], must_reach[t], reach, damping)
+                if problem.clearance.deepest_m >= caught_depth:
+                    data.qpos[:] = caught
         out[t] = data.qpos
     return out
+
+
+def _reach_frame(problem: _Problem, data: mujoco.MjData, goal: np.ndarray, must: np.ndarray,
+                 reach: Reach, damping: float) -> None:
+    """Up to ``reach.max_steps`` more iterations, one at a time, the sites ``must`` (S,) bool
+    weighted ``reach.boost`` times, while the pose is short of ``reach``."""
+    if not problem.short_of(data, goal, must, reach):
+        return
+    weight = problem.row_weight
+    problem.row_weight = weight * np.repeat(np.where(must, math.sqrt(reach.boost), 1.0), 3)
+    for _ in range(reach.max_steps):
+        problem.step(data, goal, damping, 1, 0.0)
+        if not problem.short_of(data, goal, must, reach):
+            break
+    problem.row_weight = weight
 
 
 def retarget_skeleton(violinist: Violinist, joints: SkeletonSequence | np.ndarray, *,

@@ -114,13 +114,17 @@ STOPPING_TIP_WEIGHT = 3.0
 fingers on the strings."""
 RESTING_TIP_WEIGHT = 0.2
 """IK weight of a resting fingertip's target: it follows as the hand allows."""
-STOP_REACH = Reach({}, tol_m=0.002, depth_m=0.003, max_steps=16, boost=10.0)
+STOP_REACH = Reach({}, tol_m=0.002, depth_m=0.003, max_steps=16, boost=10.0, restart=True)
 """What a left-hand frame must reach before its IK stops (:class:`violinist.sim.ik.Reach`):
 each stopping fingertip within 2 mm of its stopping point and no phalanx more than 3 mm past
 its clearance. A frame left short after :data:`LEFT_STEPS_PER_FRAME` iterations gets up to 16
 more with the stopping fingertips weighted 10 times higher: where the hand's posture targets
 or the clearance pull a finger off its note (a first finger reaching back toward the nut, a
-double stop's second finger), the finger wins. Most frames need none."""
+double stop's second finger), the finger wins. Most frames need none. A frame still more
+than 3 mm inside is solved again from the posture table's pose there, the better kept: after
+a shift of half the string in one frame (a transcribed E6 between two B-flats of first
+position, in the Borea), the track warm-started from the high hand kept the first finger's
+tip phalanx 6 mm inside the fingerboard for ten frames."""
 PROGRESS_CHUNK = 256
 """Frames per IK call when a progress bar is shown."""
 

@@ -157,6 +157,34 @@ def test_every_finger_of_a_four_note_chord_stops_its_string() -> None:
                              penetration_depth=0.005)["frames"] == 0
 
 
+def test_a_shift_over_half_the_string_leaves_no_phalanx_inside_the_fingerboard(monkeypatch
+                                                                              ) -> None:
+    """F#5, E6 (the fourth finger an octave up the E string), then B-flat 4 and B4 (the first
+    finger near the nut): the hand jumps half the string in one frame. Warm-started from the
+    high hand, the left hand's IK kept the first finger's tip phalanx 6 mm inside the
+    fingerboard; solving such a frame again from the posture table's pose leaves none past
+    3 mm, and the stops are still on their strings."""
+    from dataclasses import replace
+
+    import violinist.sim.performer as performer
+    from violinist.sim.checks import digit_penetration
+
+    notes = [Note(0.0, 0.3, 78), Note(0.3, 0.6, 88), Note(0.6, 1.2, 70), Note(1.2, 1.5, 71)]
+
+    def inside(restart: bool) -> int:
+        monkeypatch.setattr(performer, "STOP_REACH",
+                            replace(performer.STOP_REACH, restart=restart))
+        played = perform(notes, PerformerStyle(), seed=0, num_frames=60, parallel=False)
+        report = finger_stop_report(played.model, played.qpos, played.plan.sounding,
+                                    plan_stops(played.plan))
+        assert report["max_m"] < FINGER_STOP_TOLERANCE_M
+        return digit_penetration(played.model, played.qpos, ("left_arm",),
+                                 penetration_depth=0.003)["frames"]
+
+    assert inside(restart=False) > 0  # the case the restart is for
+    assert inside(restart=True) == 0
+
+
 def test_over_open_strings_every_finger_rests_above_the_strings(three, violinist) -> None:
     lift = three.style.finger_lift_m
     for t in [15, 45, 75]:
