@@ -541,12 +541,10 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
     if not info.is_file():
         raise DatasetError(f"{root} has no info.csv: not the Bach Violin Dataset")
     recordings = []
-    for row in _read_csv(info, ("filename", "collection", "source_filename", "start")):
+    for row in _read_csv(info, INFO_COLUMNS):
         name, collection = row["filename"], row["collection"]
-        notes_path = root / "notes" / collection / f"{name}.csv"
-        alignment_path = root / "alignments" / collection / f"{name}.csv"
-        audio_path = root / "audio" / collection / row["source_filename"]
-        if not (notes_path.is_file() and alignment_path.is_file() and audio_path.is_file()):
+        notes_path, alignment_path, audio_path = _row_files(root, row)
+        if _missing(root, row) is not None:
             continue
         start = parse_clock(row["start"])
         end = parse_clock(row["end"]) if row.get("end") else math.inf
@@ -565,12 +563,54 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
     return sorted(recordings, key=lambda r: r.name)
 
 
-def bach_clean_summary(recordings: Sequence[BachRecording]) -> str:
+INFO_COLUMNS = ("filename", "collection", "source_filename", "start")
+"""The info.csv columns every loader of the Bach Violin Dataset reads."""
+NO_SCORE_FILES = "no notes or alignment file"
+NO_AUDIO_FILE = "no audio file"
+"""Why :func:`bach_left_out` leaves an info.csv row out (the full dataset's
+``shunske-sato`` and ``young-talents`` collections must be downloaded separately, so their
+audio is often absent)."""
+
+
+def _row_files(root: Path, row: Mapping[str, str]) -> tuple[Path, Path, Path]:
+    """An info.csv row's notes, alignment and audio files under ``root``."""
+    name, collection = row["filename"], row["collection"]
+    return (root / "notes" / collection / f"{name}.csv",
+            root / "alignments" / collection / f"{name}.csv",
+            root / "audio" / collection / row["source_filename"])
+
+
+def _missing(root: Path, row: Mapping[str, str]) -> str | None:
+    """Why :func:`load_bach_violin` leaves the row out (:data:`NO_SCORE_FILES`,
+    :data:`NO_AUDIO_FILE`), or None."""
+    notes_path, alignment_path, audio_path = _row_files(root, row)
+    if not (notes_path.is_file() and alignment_path.is_file()):
+        return NO_SCORE_FILES
+    return None if audio_path.is_file() else NO_AUDIO_FILE
+
+
+def bach_left_out(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> dict[str, str]:
+    """The rows of ``root``'s info.csv that :func:`load_bach_violin` leaves out -> {name: why}."""
+    root = Path(root)
+    return {row["filename"]: why for row in _read_csv(root / "info.csv", INFO_COLUMNS)
+            if (why := _missing(root, row)) is not None}
+
+
+def bach_clean_summary(recordings: Sequence[BachRecording],
+                       left_out: Mapping[str, str] | None = None) -> str:
     """One line: the notes cleaner's counts summed over ``recordings``, e.g. ``"3 recordings:
-    notes: 1633 kept; repaired 2 zero-length; dropped 3 duplicates"``."""
+    notes: 1633 kept; repaired 2 zero-length; dropped 3 duplicates"``, and, when ``left_out``
+    (:func:`bach_left_out`) names any, how many info.csv rows were left out and why, e.g.
+    ``"; left out 2 of info.csv's 5 rows (2 with no audio file)"``."""
     total = sum((rec.clean_report for rec in recordings), CleanReport())
     count = f"{len(recordings)} recording{'' if len(recordings) == 1 else 's'}"
-    return f"{count}: {total.summary()}"
+    line = f"{count}: {total.summary()}"
+    if left_out:
+        reasons = [f"{n} with {why}" for why in (NO_SCORE_FILES, NO_AUDIO_FILE)
+                   if (n := sum(1 for v in left_out.values() if v == why))]
+        rows = len(recordings) + len(left_out)
+        line += f"; left out {len(left_out)} of info.csv's {rows} rows ({', '.join(reasons)})"
+    return line
 
 
 # -------------------------------------------------------------------- Kao & Su's pickles

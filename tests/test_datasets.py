@@ -13,6 +13,7 @@ import soundfile as sf
 
 from violinist.models.datasets import (INDEX_NAME, MOVEMENT_LEAD_S, BachRecording,
                                        DatasetEntry, KaoSuTest, bach_clean_summary,
+                                       bach_left_out,
                                        load_bach_violin, load_dataset, load_kao_su_test,
                                        load_kao_su_train, movement_audio, parse_clock,
                                        split_by_fraction, split_by_piece, write_index)
@@ -356,6 +357,25 @@ def test_bach_copy_malformed_files_raise(tmp_path, file, text, message):
     (root / file).write_text(text)
     with pytest.raises(DatasetError, match=message):
         load_bach_violin(root)
+
+
+def test_the_rows_left_out_are_named_and_counted_in_the_summary_line(tmp_path):
+    root = _bach_copy(tmp_path)
+    with (root / "info.csv").open("a") as fh:
+        fh.write("cat_bwv1001_mov1,cat,cat,Cat C,BWV1001,Sonata No. 1,1,Adagio,cat.wav,0:00:00,"
+                 "0:00:10,0:00:10,0,0,bwv1001_mov1,0\n")
+    for sub in ("notes", "alignments"):
+        (root / sub / "cat").mkdir(parents=True)
+        (root / sub / "cat/cat_bwv1001_mov1.csv").write_text(
+            (root / sub / "ann/ann_bwv1001_mov1.csv").read_text())
+    left_out = bach_left_out(root)  # bob has no alignment, cat's audio was never downloaded
+    assert left_out == {"bob_bwv1001_mov2": "no notes or alignment file",
+                        "cat_bwv1001_mov1": "no audio file"}
+    recordings = load_bach_violin(root)
+    assert bach_clean_summary(recordings, left_out) == (
+        "1 recording: notes: 3 kept; nothing to repair; left out 2 of info.csv's 3 rows (1 with "
+        "no notes or alignment file, 1 with no audio file)")
+    assert bach_clean_summary(recordings, {}) == "1 recording: notes: 3 kept; nothing to repair"
 
 
 def test_bach_copy_repairs_zero_length_notes_and_counts_them(tmp_path):

@@ -208,7 +208,7 @@ def run_sources(args: argparse.Namespace) -> int:
     import torch
 
     from violinist import assets
-    from violinist.models.datasets import bach_clean_summary, load_bach_violin
+    from violinist.models.datasets import bach_clean_summary, bach_left_out, load_bach_violin
     from violinist.models.errors import DatasetError, ViolinistError
     from violinist.models.tables import format_table, write_table
     from violinist import evaluation as ev
@@ -221,7 +221,8 @@ def run_sources(args: argparse.Namespace) -> int:
         raise ViolinistError(f"--max-seconds must be positive, got {args.max_seconds}")
     checkpoints = _checkpoint_options(args.a2b_checkpoint)
     recordings = load_bach_violin(args.bach_violin)
-    print(f"{args.bach_violin}, {bach_clean_summary(recordings)}")
+    left_out = bach_left_out(args.bach_violin)
+    print(f"{args.bach_violin}, {bach_clean_summary(recordings, left_out)}")
     names = [r.name for r in recordings]
     unknown = sorted(set(args.recording) - set(names))
     if unknown:

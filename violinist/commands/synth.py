@@ -146,7 +146,7 @@ def _jobs(args: argparse.Namespace) -> list[SynthJob]:
     from dataclasses import replace
 
     from violinist.models.augment import MAX_TEMPO, MIN_TEMPO, version_suffix
-    from violinist.models.datasets import bach_clean_summary, load_bach_violin
+    from violinist.models.datasets import bach_clean_summary, bach_left_out, load_bach_violin
     from violinist.models.excerpts import builtin_excerpt
     from violinist.models.notes_io import read_notes
     from violinist.models.scores import read_score
@@ -175,7 +175,8 @@ def _jobs(args: argparse.Namespace) -> list[SynthJob]:
         for rec in recordings:
             if rec.clean_report.repaired or rec.clean_report.dropped:
                 print(f"{rec.name}: {rec.clean_report.summary()}")
-        print(f"{args.bach_violin}, {bach_clean_summary(recordings)}")
+        left_out = bach_left_out(args.bach_violin)
+        print(f"{args.bach_violin}, {bach_clean_summary(recordings, left_out)}")
         for rec in recordings:
             jobs.append(SynthJob(rec.name + suffix, rec.piece, rec.collection, rec.notes,
                                  recording_style(rec, args.seed, args.same_body),

@@ -107,11 +107,11 @@ def write_policy_files(agent, out: Path, manifest: dict, history) -> None:
 def _performer_motion(root: Path, styles: int, seed: int, eval_pieces: list[str]):
     """(train, held-out, description): :func:`violinist.sim.performer.perform_in_styles` of every
     aligned recording under ``root``, split by piece."""
-    from violinist.models.datasets import bach_clean_summary, load_bach_violin
+    from violinist.models.datasets import bach_clean_summary, bach_left_out, load_bach_violin
     from violinist.sim.performer import perform_in_styles
 
     recordings = load_bach_violin(root)
-    print(f"{root}, {bach_clean_summary(recordings)}")
+    print(f"{root}, {bach_clean_summary(recordings, bach_left_out(root))}")
     split = _split(perform_in_styles(recordings, styles, seed), seed, eval_pieces)
     pieces = split.pieces()
     return ([p.joints for p in split.train], [p.joints for p in split.val],
