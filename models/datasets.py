@@ -543,9 +543,10 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
     recordings = []
     for row in _read_csv(info, INFO_COLUMNS):
         name, collection = row["filename"], row["collection"]
-        notes_path, alignment_path, audio_path = _row_files(root, row)
-        if _missing(root, row) is not None:
+        files = _row_files(root, row)
+        if _missing(files) is not None:
             continue
+        notes_path, alignment_path, audio_path = files
         start = parse_clock(row["start"])
         end = parse_clock(row["end"]) if row.get("end") else math.inf
         work = row.get("work") or ""
@@ -580,10 +581,10 @@ def _row_files(root: Path, row: Mapping[str, str]) -> tuple[Path, Path, Path]:
             root / "audio" / collection / row["source_filename"])
 
 
-def _missing(root: Path, row: Mapping[str, str]) -> str | None:
-    """Why :func:`load_bach_violin` leaves the row out (:data:`NO_SCORE_FILES`,
-    :data:`NO_AUDIO_FILE`), or None."""
-    notes_path, alignment_path, audio_path = _row_files(root, row)
+def _missing(files: tuple[Path, Path, Path]) -> str | None:
+    """Why :func:`load_bach_violin` leaves out the row of these files (:func:`_row_files`):
+    :data:`NO_SCORE_FILES`, :data:`NO_AUDIO_FILE`, or None."""
+    notes_path, alignment_path, audio_path = files
     if not (notes_path.is_file() and alignment_path.is_file()):
         return NO_SCORE_FILES
     return None if audio_path.is_file() else NO_AUDIO_FILE
@@ -593,7 +594,7 @@ def bach_left_out(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> dict[str, st
     """The rows of ``root``'s info.csv that :func:`load_bach_violin` leaves out -> {name: why}."""
     root = Path(root)
     return {row["filename"]: why for row in _read_csv(root / "info.csv", INFO_COLUMNS)
-            if (why := _missing(root, row)) is not None}
+            if (why := _missing(_row_files(root, row))) is not None}
 
 
 def bach_clean_summary(recordings: Sequence[BachRecording],
