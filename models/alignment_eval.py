@@ -75,6 +75,10 @@ class AlignmentEvaluation:
     """The lowest and highest median lag (ms) of the transcription's onsets behind the real
     alignment's, over :data:`DRIFT_WINDOW_S` windows (:func:`lag_drift_ms`; every row of the
     alignment with a transcribed onset of its pitch within :data:`DRIFT_MATCH_S`)."""
+    aligned_lag_low_ms: float
+    aligned_lag_high_ms: float
+    """The same for the aligned score's onsets behind the real alignment's (the matched
+    rows): a second reading of the audio, independent of the transcriber."""
     cost: float
     mismatch: bool
     align_s: float
@@ -215,8 +219,8 @@ def lag_drift_ms(onsets_s: np.ndarray, lags_ms: np.ndarray, window_s: float = DR
                  min_onsets: int = DRIFT_MIN_ONSETS) -> tuple[float, float]:
     """The median lag (ms) of each ``window_s`` stretch of the onsets (M,) s with at least
     ``min_onsets`` lags (M,) ms -> (lowest, highest) of those medians (nan when none counts).
-    A transcriber's latency is one constant of its model; lags that wander from window to
-    window are the other timing's drift."""
+    Lags that wander from window to window, where another reading of the audio wanders with
+    them, are the reference's drift."""
     onsets_s, lags_ms = np.asarray(onsets_s, dtype=np.float64), np.asarray(lags_ms, np.float64)
     medians = []
     if onsets_s.size:
@@ -269,6 +273,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
                                                     transcribed)
     lagged, lags = onset_lags_ms(times, notes_table[:, 1], transcribed, DRIFT_MATCH_S)
     drift_low, drift_high = lag_drift_ms(times[lagged], lags)
+    aligned_low, aligned_high = lag_drift_ms(times[rows], errors * 1000.0)
     sounding = features.chroma[:, 12] < 0.5
     control, _ = matched_onset_errors(_linear(versions[result.repeats], sounding), quarters,
                                       notes_table[:, 0], notes_table[:, 1], times)
@@ -286,6 +291,7 @@ def evaluate_recording(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN,
         aligned_to_transcription_ms=_median(to_transcription),
         reference_to_transcription_ms=_median(reference_to_transcription),
         reference_lag_low_ms=drift_low, reference_lag_high_ms=drift_high,
+        aligned_lag_low_ms=aligned_low, aligned_lag_high_ms=aligned_high,
         cost=result.cost, mismatch=result.mismatch, align_s=align_s,
         audio_s=audio.size / SAMPLE_RATE)
 
@@ -324,7 +330,10 @@ TABLE_COLUMNS = (("median (ms)", "median_ms"), ("90th percentile (ms)", "p90_ms"
                   "reference_to_transcription_ms"),
                  (f"transcription behind the real alignment, lowest {DRIFT_WINDOW_S:.0f}-s "
                   "median (ms)", "reference_lag_low_ms"),
-                 ("the same, highest (ms)", "reference_lag_high_ms"))
+                 ("the same, highest (ms)", "reference_lag_high_ms"),
+                 (f"aligned score behind the real alignment, lowest {DRIFT_WINDOW_S:.0f}-s "
+                  "median (ms)", "aligned_lag_low_ms"),
+                 ("the same, highest (ms)", "aligned_lag_high_ms"))
 
 
 def format_table(results: dict[str, AlignmentEvaluation]) -> str:
