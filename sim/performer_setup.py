@@ -49,6 +49,22 @@ swings the elbow out under the E side's edge to lift the hand, where the bow han
 near the frog on the E string (the Double's truth then had the right hand inside the left
 forearm or upper arm in 150 frames; 0 with the aim)."""
 LEFT_ELBOW_AIM_WEIGHT = 0.02
+LEFT_THUMB_HEEL_M: tuple[float, float, float] = (0.006, 0.010, -0.014)
+"""Where the left table's solve draws the thumb's tip in the middle positions (m, in the
+violin's frame from its ``violin_body_neck`` site, the neck's root on the top's centre line:
+6 mm up the neck, 10 mm toward the G side, 14 mm below the top): under the neck's heel, where
+a player's thumb stays while the hand goes on up the string (the target is opposite the first
+finger while that is above the heel). Left free, the thumb came along with the hand and its
+base went into the upper bout: a run between E6 and A6 on the E string had a left phalanx
+more than 5 mm inside in 38 of its 306 frames; 3 with the target. It costs the highest hand:
+random single notes up to B6 had 27 such frames in four minutes, against 13 without."""
+LEFT_THUMB_WEIGHT = 0.3
+"""IK weight of the thumb's target in the left table's solve, from :data:`LEFT_THUMB_PLACES`
+on (against 1 for the fingertips)."""
+LEFT_THUMB_PLACES: tuple[float, float] = (0.33, 0.43)
+"""Stopping places (fraction of the string from the nut) over which the thumb's target comes
+in: weighed 1e-6 of its weight up to the first (the first to the fourth position, where the
+table's thumb was right without it), all of it from the second (the heel is at 0.405)."""
 RIGHT_ARM_CLEARANCE_M = 0.012
 """How far the right arm's collision geoms are kept from the violin's by the right arm's IK
 (its posture table and its tracking): at the frog the forearm would otherwise cross the
@@ -116,9 +132,10 @@ def performer_setup(body: BodyScale | None, bridge_distance: float, tilt: float)
         RIGHT_TABLE_POSITIONS, home_bow, clearance=right_clearance)
     left_table = PostureTable(
         model, home, LEFT_HAND_JOINTS, _left_table_task(model, data, finger),
-        {"left_elbow": LEFT_ELBOW_AIM_WEIGHT}, LEFT_POSTURE_SITES, LEFT_TABLE_STRINGS,
-        LEFT_TABLE_POSITIONS, home_hand,
-        clearance=left_hand_clearance(model, LEFT_TABLE_CLEARANCE_M))
+        {"left_elbow": LEFT_ELBOW_AIM_WEIGHT, "left_thumb_tip": LEFT_THUMB_WEIGHT},
+        LEFT_POSTURE_SITES, LEFT_TABLE_STRINGS, LEFT_TABLE_POSITIONS, home_hand,
+        clearance=left_hand_clearance(model, LEFT_TABLE_CLEARANCE_M),
+        task_weights=_left_thumb_weights)
     frog_limit = frog_limits(model, right_table, bow, right_weights, right_clearance)
     return PerformerSetup(model=model, home=home, bow=bow, finger=finger,
                   home_bow=home_bow, right_table=right_table, left_table=left_table,
@@ -173,15 +190,31 @@ def right_arm_clearance(model: mujoco.MjModel) -> Clearance:
 def _left_table_task(model: mujoco.MjModel, data: mujoco.MjData, finger: FingerGeometry):
     """The left posture table's targets for (string coordinate, first finger's place) (T,):
     the four fingertips on the string at the position's notes
-    (:meth:`FingerGeometry.hand_targets`) and the left elbow at :data:`LEFT_ELBOW_AIM_M`, in
-    ``data``'s (the home pose's) kinematics."""
+    (:meth:`FingerGeometry.hand_targets`), the left elbow at :data:`LEFT_ELBOW_AIM_M` and the
+    thumb's tip under the neck opposite the first finger, no further up than the heel
+    (:data:`LEFT_THUMB_HEEL_M`), in ``data``'s (the home pose's) kinematics."""
     violin = model.body("violin").id
-    aim = data.xpos[violin] + data.xmat[violin].reshape(3, 3) @ np.asarray(LEFT_ELBOW_AIM_M)
+    origin, axes = data.xpos[violin], data.xmat[violin].reshape(3, 3)
+    aim = origin + axes @ np.asarray(LEFT_ELBOW_AIM_M)
+    heel = (axes.T @ (data.site_xpos[model.site("violin_body_neck").id] - origin)
+            + np.asarray(LEFT_THUMB_HEEL_M))
 
     def task(lane: np.ndarray, place: np.ndarray) -> dict[str, np.ndarray]:
-        return {**finger.hand_targets(lane, place),
-                "left_elbow": np.tile(aim, (len(np.atleast_1d(lane)), 1))}
+        tips = finger.hand_targets(lane, place)
+        first = (tips[LEFT_FINGER_TIPS[0]] - origin) @ axes  # (T, 3) in the violin's frame
+        thumb = np.tile(heel, (len(first), 1))
+        thumb[:, 0] = np.maximum(first[:, 0], heel[0])
+        return {**tips, "left_elbow": np.tile(aim, (len(first), 1)),
+                "left_thumb_tip": origin + thumb @ axes.T}
     return task
+
+
+def _left_thumb_weights(lane: np.ndarray, place: np.ndarray) -> dict[str, np.ndarray]:
+    """The thumb's target's weight factor (T,) over the places (T,): :data:`LEFT_THUMB_PLACES`."""
+    low, high = LEFT_THUMB_PLACES
+    ramp = np.clip((np.atleast_1d(np.asarray(place, dtype=np.float64)) - low) / (high - low),
+                   0.0, 1.0)
+    return {"left_thumb_tip": np.maximum(ramp, 1e-6)}
 
 
 def left_hand_clearance(model: mujoco.MjModel, margin_m: float) -> Clearance:

@@ -39,18 +39,23 @@ class PostureTable:
     the nearest grid point, along ``a`` in both directions, then along ``b`` from each of those
     poses in both directions. :meth:`postures` interpolates (bilinearly) the world positions of
     the posture sites in those poses: weak IK targets that give a placement the same posture
-    wherever in a performance it occurs.
+    wherever in a performance it occurs. ``task_weights``, when given, returns for coordinates
+    (T,) each named target's weight factor (T,) (> 0; 1 for a target it does not name): a
+    target that matters in part of the grid only.
     """
 
     def __init__(self, model: mujoco.MjModel, start: np.ndarray, joints: Sequence[str],
                  task: Callable[[np.ndarray, np.ndarray], dict[str, np.ndarray]],
                  weights: dict[str, float] | None, sites: Sequence[str],
                  grid_a: np.ndarray, grid_b: np.ndarray, start_ab: tuple[float, float],
-                 clearance: Clearance | None = None) -> None:
+                 clearance: Clearance | None = None,
+                 task_weights: Callable[[np.ndarray, np.ndarray],
+                                        dict[str, np.ndarray]] | None = None) -> None:
         self.grid_a = np.asarray(grid_a, dtype=np.float64)
         self.grid_b = np.asarray(grid_b, dtype=np.float64)
         self.sites = tuple(sites)
         self._model, self._joints, self._task, self._weights = model, joints, task, weights
+        self._task_weights = task_weights
         self._clearance = clearance
         ja = int(np.argmin(np.abs(self.grid_a - start_ab[0])))
         jb = int(np.argmin(np.abs(self.grid_b - start_ab[1])))
@@ -94,7 +99,9 @@ class PostureTable:
         return track_sites(self._model, self._task(a, b), self._joints, start,
                            tol=IK_TOLERANCE, steps_per_frame=TABLE_STEPS_PER_FRAME,
                            first_frame_steps=first_steps, weights=self._weights,
-                           clearance=self._clearance)
+                           clearance=self._clearance,
+                           frame_weights=None if self._task_weights is None
+                           else self._task_weights(a, b))
 
     def postures(self, a: np.ndarray, b: np.ndarray) -> dict[str, np.ndarray]:
         """Posture-site positions (T, 3) for coordinates (T,), bilinear in the grid (clamped)."""

@@ -68,7 +68,7 @@ STROKE_TOLERANCES = (1, 3)
 """Frames within which stroke starts and bowing attacks pair (+-1 and +-3 frames at 30 fps)."""
 PENETRATION_COUNT_DEPTH_M = 0.005
 """A frame counts in the penetration column when a body part is more than this inside another."""
-CACHE_VERSION = 22
+CACHE_VERSION = 23
 """Bump when what a cached motion holds, or how it is made, changes (2: the right arm keeps
 clear of the violin; 3: the left hand's fingers, and the fingering the motion carries; 4: the
 bow placement keeps the bow and the hand clear of it, and the bow stays within the arm's
@@ -88,7 +88,7 @@ set before the frame's string is chosen; 19: the a2b source's left fingertips we
 against their clearance; 20: the left hand placed over the middle of a double stop's or a
 chord's stopped strings; 21: the left thumb moved by each frame's IK, held weakly at the
 table's thumb tip; 22: a left-hand frame still inside the violin solved again from the posture
-table's pose)."""
+table's pose; 23: the left table's thumb drawn to the neck's heel in the middle positions)."""
 
 
 @dataclass(frozen=True, eq=False)
