@@ -64,3 +64,25 @@ def test_frog_limits_mark_where_the_clear_arm_still_holds_the_hair_on_the_string
     mujoco.mj_kinematics(setup.model, data)
     contact = bow_contact(setup.model, data)
     assert "A" in contact.strings and abs(contact.position - limit[i]) < 0.02
+
+
+def test_in_the_middle_positions_the_thumb_stays_under_the_neck_by_its_heel():
+    """With the first finger past the neck's root (places 0.5 and 0.6 of the A-E and E lanes,
+    seventh to ninth position), the table's thumb tip stays under the neck, on its side of
+    the root: not carried along over the upper bout (without the heel target it lay 40-46 mm
+    toward the E side at 0.5, and at 0.6 over the body, 57 mm above the top)."""
+    import mujoco
+
+    setup = performer_setup(None, DEFAULT_BRIDGE_DISTANCE, 0.0)
+    model, data = setup.model, mujoco.MjData(setup.model)
+    data.qpos[:] = setup.home
+    mujoco.mj_kinematics(model, data)
+    violin = model.body("violin").id
+    origin, axes = data.xpos[violin], data.xmat[violin].reshape(3, 3)
+    root = axes.T @ (data.site_xpos[model.site("violin_body_neck").id] - origin)
+    for lane in (1.5, 3.0):
+        for place in (0.5, 0.6):
+            thumb = setup.left_table.postures(np.array([lane]), np.array([place]))
+            x, y, z = axes.T @ (thumb["left_thumb_tip"][0] - origin)
+            assert x > root[0], (lane, place, x)  # on the neck's side of its root
+            assert abs(y) < 0.025 and z < 0.0, (lane, place, y, z)  # under the neck
