@@ -57,14 +57,19 @@ a player's thumb stays while the hand goes on up the string (the target is oppos
 finger while that is above the heel). Left free, the thumb came along with the hand and its
 base went into the upper bout: a run between E6 and A6 on the E string had a left phalanx
 more than 5 mm inside in 38 of its 306 frames; 3 with the target. It costs the highest hand:
-random single notes up to B6 had 27 such frames in four minutes, against 13 without."""
+random single notes up to B6 had 29 such frames in four minutes, against 13 without."""
 LEFT_THUMB_WEIGHT = 0.3
 """IK weight of the thumb's target in the left table's solve, from :data:`LEFT_THUMB_PLACES`
 on (against 1 for the fingertips)."""
 LEFT_THUMB_PLACES: tuple[float, float] = (0.33, 0.43)
 """Stopping places (fraction of the string from the nut) over which the thumb's target comes
-in: weighed 1e-6 of its weight up to the first (the first to the fourth position, where the
-table's thumb was right without it), all of it from the second (the heel is at 0.405)."""
+in: :data:`LEFT_THUMB_LOW_FACTOR` of its weight up to the first (the first to the fourth
+position, where the table's thumb was right without it), all of it from the second (the heel
+is at 0.405)."""
+LEFT_THUMB_LOW_FACTOR = 1e-6
+"""The thumb's target's weight factor below :data:`LEFT_THUMB_PLACES` (an IK weight must be
+above 0): the lower positions barely move (the evaluation's tables on the three shared
+recordings came out the same to every digit shown)."""
 RIGHT_ARM_CLEARANCE_M = 0.012
 """How far the right arm's collision geoms are kept from the violin's by the right arm's IK
 (its posture table and its tracking): at the frog the forearm would otherwise cross the
@@ -214,7 +219,7 @@ def _left_thumb_weights(lane: np.ndarray, place: np.ndarray) -> dict[str, np.nda
     low, high = LEFT_THUMB_PLACES
     ramp = np.clip((np.atleast_1d(np.asarray(place, dtype=np.float64)) - low) / (high - low),
                    0.0, 1.0)
-    return {"left_thumb_tip": np.maximum(ramp, 1e-6)}
+    return {"left_thumb_tip": np.maximum(ramp, LEFT_THUMB_LOW_FACTOR)}
 
 
 def left_hand_clearance(model: mujoco.MjModel, margin_m: float) -> Clearance:
