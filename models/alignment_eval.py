@@ -37,8 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from violinist.models.alignment import (AlignmentConfig, FRAME_RATE, align_score, audio_features)
-from violinist.models.datasets import (DEFAULT_BACH_VIOLIN, info_tuning_semitones,
-                                       movement_audio, movement_offset, parse_clock)
+from violinist.models.datasets import (DEFAULT_BACH_VIOLIN, bach_row_files,
+                                       info_tuning_semitones, movement_audio, movement_offset,
+                                       parse_clock)
 from violinist.models.errors import DatasetError
 from violinist.models.features import SAMPLE_RATE
 from violinist.models.notes import Note
@@ -123,11 +124,11 @@ def bach_entry(name: str, root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> Bach
         raise DatasetError(f"{info}: {name!r} has no usable score_filename")
     flags = [row.get("repeat1", "-"), row.get("repeat2", "-")]
     played = None if "-" in flags else tuple(f.strip() == "1" for f in flags)
+    notes_path, alignment_path, audio_path = bach_row_files(root, row)
     entry = BachEntry(
-        name=name, audio_path=root / "audio" / row["collection"] / row["source_filename"],
+        name=name, audio_path=audio_path,
         score_path=root / "scores" / row["work"].lower() / f"{piece.group(1)}.mxl",
-        notes_path=root / "notes" / row["collection"] / f"{name}.csv",
-        alignment_path=root / "alignments" / row["collection"] / f"{name}.csv",
+        notes_path=notes_path, alignment_path=alignment_path,
         start=parse_clock(row["start"]), played_repeats=played,
         end=parse_clock(row["end"]) if row.get("end") else math.inf,
         tuning_semitones=info_tuning_semitones(row))

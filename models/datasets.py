@@ -543,7 +543,7 @@ def load_bach_violin(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> list[Bach
     recordings = []
     for row in _read_csv(info, INFO_COLUMNS):
         name, collection = row["filename"], row["collection"]
-        files = _row_files(root, row)
+        files = bach_row_files(root, row)
         if _missing(files) is not None:
             continue
         notes_path, alignment_path, audio_path = files
@@ -573,8 +573,9 @@ NO_AUDIO_FILE = "no audio file"
 audio is often absent)."""
 
 
-def _row_files(root: Path, row: Mapping[str, str]) -> tuple[Path, Path, Path]:
-    """An info.csv row's notes, alignment and audio files under ``root``."""
+def bach_row_files(root: Path, row: Mapping[str, str]) -> tuple[Path, Path, Path]:
+    """An info.csv row's notes, alignment and audio files under ``root``: the dataset's
+    layout, in one place for every reader of it."""
     name, collection = row["filename"], row["collection"]
     return (root / "notes" / collection / f"{name}.csv",
             root / "alignments" / collection / f"{name}.csv",
@@ -582,7 +583,7 @@ def _row_files(root: Path, row: Mapping[str, str]) -> tuple[Path, Path, Path]:
 
 
 def _missing(files: tuple[Path, Path, Path]) -> str | None:
-    """Why :func:`load_bach_violin` leaves out the row of these files (:func:`_row_files`):
+    """Why :func:`load_bach_violin` leaves out the row of these files (:func:`bach_row_files`):
     :data:`NO_SCORE_FILES`, :data:`NO_AUDIO_FILE`, or None."""
     notes_path, alignment_path, audio_path = files
     if not (notes_path.is_file() and alignment_path.is_file()):
@@ -594,7 +595,7 @@ def bach_left_out(root: str | os.PathLike = DEFAULT_BACH_VIOLIN) -> dict[str, st
     """The rows of ``root``'s info.csv that :func:`load_bach_violin` leaves out -> {name: why}."""
     root = Path(root)
     return {row["filename"]: why for row in _read_csv(root / "info.csv", INFO_COLUMNS)
-            if (why := _missing(_row_files(root, row))) is not None}
+            if (why := _missing(bach_row_files(root, row))) is not None}
 
 
 def bach_clean_summary(recordings: Sequence[BachRecording],
